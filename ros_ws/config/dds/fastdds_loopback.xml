@@ -1,0 +1,1 @@
+/work/main/src/exo_control/../../config/dds/fastdds_loopback.xml

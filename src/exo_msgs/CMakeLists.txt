@@ -1,0 +1,22 @@
+cmake_minimum_required(VERSION 3.8)
+project(exo_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(sensor_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/JointReference.msg"
+  "msg/JointTorqueCommand.msg"
+  "msg/CableTensions.msg"
+  "msg/FootplateReading.msg"
+  "msg/GaitPhase.msg"
+  "msg/SupervisorState.msg"
+  "srv/SetMode.srv"
+  DEPENDENCIES builtin_interfaces std_msgs sensor_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

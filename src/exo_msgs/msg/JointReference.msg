@@ -1,0 +1,8 @@
+# Joint-space reference streamed by the trajectory supervisor on /exo/joint_reference.
+# Arrays are parallel to `name`; joints are named as in the robot file (hip, knee, ankle).
+# header.stamp is the time the reference is for (simulated time in lockstep).
+std_msgs/Header header
+string[] name
+float64[] position      # rad
+float64[] velocity      # rad/s
+float64[] acceleration  # rad/s^2
