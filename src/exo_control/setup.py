@@ -9,8 +9,8 @@ package_name = 'exo_control'
 
 
 def config_files(sub: str) -> list[str]:
-    """Files of the repository's config/<sub>, installed into share/exo_control/config."""
-    return sorted(f for f in glob(os.path.join('..', '..', 'config', sub, '*')) if os.path.isfile(f))
+    """Files of config/<sub> (a link to the repository's config/), installed into share/exo_control/config."""
+    return sorted(f for f in glob(os.path.join('config', sub, '*')) if os.path.isfile(f))
 
 
 setup(

@@ -1,1 +1,0 @@
-/work/main/src/exo_control/../../config/dds/fastdds_loopback.xml
