@@ -27,7 +27,7 @@ class IntegrationError(SimError):
     """The dynamics returned, or the integrator produced, a non-finite state."""
 
 
-class CommandRejected(SimError):
+class CommandRejected(SimError):  # noqa: N818 (the name the driver API uses)
     """A torque command was refused; ``reason`` says which field and why.
 
     Attributes:
