@@ -1,0 +1,28 @@
+# The closed loop in simulation: simulated joint driver, trajectory supervisor and
+# gravity-compensating impedance controller, each its own process (Figure 7 of the
+# single-leg paper). Paths are relative to config/. `robot_file`, `scenario_file` and
+# `control_mode` listed under `inputs` are passed from the bringup's command line.
+name: sim
+nodes:
+  - name: sim_joint_driver
+    package: exo_sim
+    executable: sim_joint_driver
+    params: [params/sim_joint_driver.yaml]
+    inputs: [robot_file, control_mode]
+    publishes: [/exo/joint_states]
+    subscribes: [/exo/joint_torque_command]
+  - name: trajectory_supervisor
+    package: exo_control
+    executable: trajectory_supervisor
+    params: [params/trajectory_supervisor.yaml]
+    inputs: [robot_file]
+    publishes: [/exo/joint_reference, /exo/supervisor_state]
+    subscribes: [/exo/joint_states]
+    services: [/exo/set_mode]
+  - name: impedance_controller
+    package: exo_control
+    executable: impedance_controller
+    params: [params/impedance_controller.yaml]
+    inputs: [robot_file, control_mode]
+    publishes: [/exo/joint_torque_command]
+    subscribes: [/exo/joint_states, /exo/joint_reference]

@@ -1,0 +1,501 @@
+"""Bring up the exoskeleton graph: `ros2 run exo_control bringup`, also a library.
+
+Starts a named set of nodes (a graph file in config/graphs/) as separate processes with
+their parameter files, waits until each is up and its topics are connected (with a
+deadline and an error naming the node that did not come up), streams their logs with
+prefixes, optionally records a bag, plays a scenario through `/exo/set_mode`, and on
+Ctrl-C or error stops every process (SIGINT, then SIGTERM, then SIGKILL) and reports
+the exit codes. The main job of README runs this, then the bag analysis.
+
+    ros2 run exo_control bringup --robot config/robots/sle_paper.yaml \
+        --scenario config/scenarios/paper_step.yaml --name demo
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from exo_control import dds_env
+from exo_control.errors import ConfigError
+from exo_control.process_group import BringupError, NodeSpec, ProcessGroup, wait_until
+
+#: Default time a node gets to come up, s (first start of Python nodes with pinocchio).
+READY_TIMEOUT_S = 60.0
+#: Topics the recorder takes by default: everything the graph publishes.
+DEFAULT_RECORD_TOPICS = (
+    "/exo/joint_states",
+    "/exo/joint_reference",
+    "/exo/joint_torque_command",
+    "/exo/supervisor_state",
+    "/exo/cable_tensions",
+    "/exo/footplate/left",
+    "/exo/footplate/right",
+    "/exo/gait_phase",
+    "/diagnostics",
+    "/clock",
+)
+#: Mode names of exo_msgs/SupervisorState (MODE_*), by value.
+MODE_IDLE, MODE_HOLD, MODE_STEP_TEST, MODE_WALK, MODE_FAULT = range(5)
+MODE_NAMES = {"idle": 0, "hold": 1, "step_test": 2, "walk": 3, "fault": 4}
+
+
+@dataclass(frozen=True)
+class NodeTemplate:
+    """A node of a graph file before the run's inputs are filled in."""
+
+    name: str
+    package: str
+    executable: str
+    params: tuple[str, ...] = ()
+    inputs: tuple[str, ...] = ()
+    publishes: tuple[str, ...] = ()
+    subscribes: tuple[str, ...] = ()
+    services: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Graph:
+    """A named set of nodes (config/graphs/<name>.yaml)."""
+
+    name: str
+    nodes: tuple[NodeTemplate, ...]
+
+    def specs(self, inputs: Mapping[str, str], config: Path) -> list[NodeSpec]:
+        """NodeSpecs with parameter files resolved and the run's inputs filled in."""
+        specs = []
+        for node in self.nodes:
+            missing = [key for key in node.inputs if key not in inputs]
+            if missing:
+                raise ConfigError(f"graph '{self.name}': node '{node.name}' needs {missing}")
+            param_files = tuple(config / p for p in node.params)
+            for path in param_files:
+                if not path.is_file():
+                    raise ConfigError(f"graph '{self.name}': parameter file {path} is missing")
+            specs.append(
+                NodeSpec(
+                    name=node.name,
+                    package=node.package,
+                    executable=node.executable,
+                    param_files=param_files,
+                    parameters={key: inputs[key] for key in node.inputs},
+                    publishes=node.publishes,
+                    subscribes=node.subscribes,
+                    services=node.services,
+                )
+            )
+        return specs
+
+
+def load_graph(path: Path) -> Graph:
+    """Read a graph file.
+
+    Raises:
+        ConfigError: missing file, unknown keys, or a node without package/executable.
+    """
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"cannot read graph file {path}: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("nodes"), list):
+        raise ConfigError(f"graph file {path}: expected a mapping with a 'nodes' list")
+    allowed = set(NodeTemplate.__dataclass_fields__)
+    nodes = []
+    for i, entry in enumerate(data["nodes"]):
+        if not isinstance(entry, dict):
+            raise ConfigError(f"graph file {path}: nodes[{i}] is not a mapping")
+        unknown = set(entry) - allowed
+        if unknown:
+            raise ConfigError(f"graph file {path}: nodes[{i}] has unknown keys {sorted(unknown)}")
+        try:
+            nodes.append(
+                NodeTemplate(
+                    name=str(entry["name"]),
+                    package=str(entry["package"]),
+                    executable=str(entry["executable"]),
+                    **{k: tuple(entry.get(k, ())) for k in
+                       ("params", "inputs", "publishes", "subscribes", "services")},
+                )
+            )
+        except KeyError as exc:
+            raise ConfigError(f"graph file {path}: nodes[{i}] lacks {exc}") from None
+    return Graph(name=str(data.get("name", path.stem)), nodes=tuple(nodes))
+
+
+def resolve_config_path(value: str, sub: str) -> Path:
+    """A robot/scenario argument: an existing path, or a name inside config/<sub>/."""
+    path = Path(value)
+    if path.is_file():
+        return path.resolve()
+    for candidate in (dds_env.config_dir() / sub / value, dds_env.config_dir() / sub / f"{value}.yaml"):
+        if candidate.is_file():
+            return candidate.resolve()
+    raise ConfigError(f"no such {sub[:-1]} file: {value} (looked in {dds_env.config_dir() / sub})")
+
+
+@dataclass
+class RunOptions:
+    """What one bringup run does."""
+
+    graph: str = "sim"
+    robot: str = "sle_paper"
+    scenario: str | None = "paper_step"
+    control_mode: str = "lockstep"
+    run_dir: Path | None = None
+    record: bool = True
+    record_topics: tuple[str, ...] = DEFAULT_RECORD_TOPICS
+    analyze: bool = True
+    ready_timeout_s: float = READY_TIMEOUT_S
+    scenario_timeout_s: float | None = None
+    duration_s: float | None = None
+    dds_profile: str = "loopback"
+    domain_id: int | None = None
+    extra_parameters: dict[str, dict[str, str]] = field(default_factory=dict)
+
+
+class GraphProbe:
+    """An rclpy node of the bringup process that watches the graph and drives the scenario."""
+
+    def __init__(self, name: str = "exo_bringup") -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+
+        from exo_msgs.msg import SupervisorState
+        from exo_msgs.srv import SetMode
+
+        if not rclpy.ok():
+            rclpy.init(args=[])
+        self._rclpy = rclpy
+        self.node = rclpy.create_node(name)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.last_state: Any = None
+        self.states_seen = 0
+        qos = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(SupervisorState, "/exo/supervisor_state", self._on_state, qos)
+        self._set_mode = self.node.create_client(SetMode, "/exo/set_mode")
+        self._SetMode = SetMode
+
+    def _on_state(self, msg: Any) -> None:
+        self.last_state = msg
+        self.states_seen += 1
+
+    def spin(self, timeout_s: float) -> None:
+        """Process callbacks for at most `timeout_s`."""
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def missing(self, spec: NodeSpec) -> list[str]:
+        """What of `spec` the graph does not show yet (empty when the node is up)."""
+        node = self.node
+        names = {n for n, ns in node.get_node_names_and_namespaces() if ns == "/"}
+        if spec.name not in names:
+            return [f"node /{spec.name} not in the graph"]
+        gaps = []
+        pubs = {t for t, _ in node.get_publisher_names_and_types_by_node(spec.name, "/")}
+        gaps += [f"publisher {t}" for t in spec.publishes if t not in pubs]
+        subs = {t for t, _ in node.get_subscriber_names_and_types_by_node(spec.name, "/")}
+        for topic in spec.subscribes:
+            if topic not in subs:
+                gaps.append(f"subscription {topic}")
+            elif node.count_publishers(topic) == 0:
+                gaps.append(f"a publisher for its subscription {topic}")
+        srvs = {s for s, _ in node.get_service_names_and_types_by_node(spec.name, "/")}
+        gaps += [f"service {s}" for s in spec.services if s not in srvs]
+        return gaps
+
+    def set_mode(self, mode: int, scenario: str = "", timeout_s: float = 10.0) -> Any:
+        """Call /exo/set_mode and return the response.
+
+        Raises:
+            BringupError: no service, no answer in time, or the supervisor refused.
+        """
+        wait_until(self._set_mode.service_is_ready, timeout_s, "service /exo/set_mode", self.spin)
+        request = self._SetMode.Request(mode=mode, scenario=scenario)
+        future = self._set_mode.call_async(request)
+        wait_until(future.done, timeout_s, "the answer of /exo/set_mode", self.spin)
+        response = future.result()
+        if response is None or not response.success:
+            reason = response.message if response is not None else "no response"
+            raise BringupError(f"the supervisor refused mode {mode}: {reason}")
+        return response
+
+    def close(self) -> None:
+        """Destroy the probe node (rclpy stays initialised for the caller)."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+class Bringup:
+    """A running graph: processes, the probe, the optional recorder."""
+
+    def __init__(self, options: RunOptions, sink: Any = None) -> None:
+        self.options = options
+        self.config = dds_env.config_dir()
+        self.env = dds_env.dds_environment(options.dds_profile, options.domain_id)
+        self.robot_file = resolve_config_path(options.robot, "robots")
+        self.scenario_file = (
+            resolve_config_path(options.scenario, "scenarios") if options.scenario else None
+        )
+        self.graph = load_graph(resolve_config_path(options.graph, "graphs"))
+        self.run_dir = options.run_dir
+        log_dir = self.run_dir / "logs" if self.run_dir is not None else None
+        self.group = ProcessGroup(self.env, log_dir=log_dir, sink=sink)
+        self.probe: GraphProbe | None = None
+        self.bag_path: Path | None = None
+
+    def inputs(self) -> dict[str, str]:
+        """Values for the graph's `inputs`."""
+        values = {"robot_file": str(self.robot_file), "control_mode": self.options.control_mode}
+        if self.scenario_file is not None:
+            values["scenario_file"] = str(self.scenario_file)
+        return values
+
+    def start(self) -> None:
+        """Start every node and the recorder; return when all are up and connected."""
+        # The probe joins the same DDS domain with the same profile as the nodes.
+        dds_env.apply_to_current_process(self.options.dds_profile, self.options.domain_id)
+        self.probe = GraphProbe()
+        specs = self.graph.specs(self.inputs(), self.config)
+        for spec in specs:
+            extra = self.options.extra_parameters.get(spec.name, {})
+            if extra:
+                spec = NodeSpec(**{**spec.__dict__, "parameters": {**spec.parameters, **extra}})
+            self.group.start(spec)
+        self.wait_ready(specs)
+        if self.options.record and self.run_dir is not None:
+            self.bag_path = self.run_dir / "bag"
+            recorder = NodeSpec(
+                name="bag_recorder",
+                package="exo_control",
+                executable="bag_recorder",
+                parameters={
+                    "output": str(self.bag_path),
+                    "topics": "[" + ",".join(self.options.record_topics) + "]",
+                },
+                services=("/exo/recorder/stop",),
+            )
+            self.group.start(recorder)
+            self.wait_ready([recorder])
+            self._wait_recorder_connected(specs)
+
+    def wait_ready(self, specs: Sequence[NodeSpec]) -> None:
+        """Wait until each node is in the graph with its topics and services.
+
+        Raises:
+            BringupError: naming each node that did not come up and what it lacked.
+        """
+        assert self.probe is not None  # noqa: S101 - set by start()
+        probe = self.probe
+        deadline = time.monotonic() + self.options.ready_timeout_s
+        pending = list(specs)
+        while pending:
+            self.group.check_alive()
+            pending = [s for s in pending if probe.missing(s)]
+            if not pending:
+                break
+            if time.monotonic() > deadline:
+                detail = "; ".join(f"{s.name}: missing {', '.join(probe.missing(s))}" for s in pending)
+                raise BringupError(
+                    f"{len(pending)} node(s) did not come up within "
+                    f"{self.options.ready_timeout_s:.0f} s: {detail}"
+                )
+            probe.spin(0.05)
+
+    def _wait_recorder_connected(self, specs: Sequence[NodeSpec]) -> None:
+        """The recorder subscribes to topics as they appear; wait for the graph's."""
+        assert self.probe is not None  # noqa: S101
+        node = self.probe.node
+        wanted = {t for s in specs for t in s.publishes if t in self.options.record_topics}
+
+        def connected() -> bool:
+            subs = {t for t, _ in node.get_subscriber_names_and_types_by_node("bag_recorder", "/")}
+            return wanted <= subs
+
+        wait_until(connected, self.options.ready_timeout_s, f"the recorder to subscribe to {sorted(wanted)}",
+                   self.probe.spin, self.group.check_alive)
+
+    def run_scenario(self) -> str:
+        """Play the scenario file and wait for its end; return how it ended.
+
+        A step scenario (STEP_TEST) ends when the supervisor leaves STEP_TEST by itself; a
+        walking scenario (WALK) after `duration_s` of the graph's time.
+
+        Raises:
+            BringupError: the supervisor faulted or the scenario overran its timeout.
+        """
+        assert self.probe is not None and self.scenario_file is not None  # noqa: S101
+        probe = self.probe
+        mode_name = str(_scenario_mode(self.scenario_file))
+        mode = MODE_NAMES[mode_name]
+        probe.set_mode(MODE_HOLD)
+        probe.set_mode(mode, str(self.scenario_file))
+        timeout = self.options.scenario_timeout_s or 600.0
+
+        def started() -> bool:
+            return probe.last_state is not None and probe.last_state.mode == mode
+
+        wait_until(started, 10.0, f"the supervisor to enter {mode_name}", probe.spin, self.group.check_alive)
+        t0 = _stamp_s(probe.last_state)
+        duration = self.options.duration_s
+
+        def finished() -> bool:
+            state = probe.last_state
+            if state.mode == MODE_FAULT:
+                raise BringupError(f"the supervisor faulted: {state.fault_reason}")
+            if state.mode != mode:
+                return True
+            return duration is not None and _stamp_s(state) - t0 >= duration
+
+        wait_until(finished, timeout, f"the end of scenario {self.scenario_file.name}",
+                   probe.spin, self.group.check_alive)
+        state = probe.last_state
+        return f"{state.mode_name} after {_stamp_s(state) - t0:.3f} s of graph time"
+
+    def stop(self) -> dict[str, int]:
+        """Stop every process (recorder first) and return the exit codes."""
+        codes = self.group.stop()
+        if self.probe is not None:
+            self.probe.close()
+            self.probe = None
+        return codes
+
+    def __enter__(self) -> Bringup:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _scenario_mode(path: Path) -> str:
+    """The supervisor mode a scenario file is played in (`mode:` key, default step_test)."""
+    data = yaml.safe_load(path.read_text()) or {}
+    mode = str(data.get("mode", "step_test")).lower() if isinstance(data, dict) else "step_test"
+    if mode not in ("step_test", "walk"):
+        raise ConfigError(f"scenario {path}: mode must be step_test or walk, not {mode!r}")
+    return mode
+
+
+def _stamp_s(msg: Any) -> float:
+    return float(msg.header.stamp.sec) + 1e-9 * float(msg.header.stamp.nanosec)
+
+
+def default_run_dir(name: str | None, root: Path) -> Path:
+    """runs/<name>/ under the repository (git-ignored); a timestamped name by default."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return root / "runs" / (name or f"run-{stamp}")
+
+
+def parse_args(argv: Sequence[str] | None) -> RunOptions:
+    """Command line of the bringup."""
+    parser = argparse.ArgumentParser(
+        prog="ros2 run exo_control bringup",
+        description="Start the exoskeleton graph, play a scenario, record and analyse it.",
+    )
+    parser.add_argument("--graph", default="sim", help="graph file or name in config/graphs")
+    parser.add_argument("--robot", default="sle_paper", help="robot file or name in config/robots")
+    parser.add_argument("--scenario", default="paper_step",
+                        help="scenario file or name in config/scenarios; 'none' to only bring up")
+    parser.add_argument("--control-mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--name", help="run name: output goes to runs/<name>/")
+    parser.add_argument("--run-dir", type=Path, help="output directory (overrides --name)")
+    parser.add_argument("--no-record", action="store_true", help="do not record a bag")
+    parser.add_argument("--no-analyze", action="store_true", help="do not analyse the bag")
+    parser.add_argument("--duration", type=float, help="graph time to run a WALK scenario, s")
+    parser.add_argument("--timeout", type=float, default=900.0, help="wall-clock limit, s")
+    parser.add_argument("--ready-timeout", type=float, default=READY_TIMEOUT_S)
+    parser.add_argument("--dds", choices=("loopback", "network"), default="loopback",
+                        help="DDS profile of config/dds (network only for multi-machine use)")
+    parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the whole graph")
+    args = parser.parse_args(argv)
+    root = dds_env.repo_root()
+    run_dir = args.run_dir or default_run_dir(args.name, root)
+    return RunOptions(
+        graph=args.graph,
+        robot=args.robot,
+        scenario=None if args.scenario == "none" else args.scenario,
+        control_mode=args.control_mode,
+        run_dir=run_dir,
+        record=not args.no_record,
+        analyze=not args.no_analyze and not args.no_record,
+        ready_timeout_s=args.ready_timeout,
+        scenario_timeout_s=args.timeout,
+        duration_s=args.duration,
+        dds_profile=args.dds,
+        domain_id=args.domain_id,
+    )
+
+
+def run(options: RunOptions) -> int:
+    """Bring up, play, stop, analyse; return the process exit code."""
+    status = 0
+    bringup = Bringup(options)
+    print(f"[bringup] graph '{bringup.graph.name}', robot {bringup.robot_file.name}, "
+          f"scenario {bringup.scenario_file.name if bringup.scenario_file else 'none'}, "
+          f"{options.control_mode}; output {options.run_dir}", flush=True)
+    try:
+        bringup.start()
+        print("[bringup] every node is up and connected", flush=True)
+        if bringup.scenario_file is not None:
+            print(f"[bringup] scenario ended: {bringup.run_scenario()}", flush=True)
+        else:
+            print("[bringup] running; Ctrl-C stops the graph", flush=True)
+            while True:
+                bringup.group.check_alive()
+                assert bringup.probe is not None  # noqa: S101
+                bringup.probe.spin(0.2)
+    except KeyboardInterrupt:
+        print("[bringup] interrupted", flush=True)
+        status = 130
+    except (BringupError, ConfigError) as exc:
+        print(f"[bringup] error: {exc}", file=sys.stderr, flush=True)
+        status = 1
+    finally:
+        codes = bringup.stop()
+        for name, code in codes.items():
+            print(f"[bringup] {name} exited with code {code}", flush=True)
+        if status == 0 and any(code != 0 for code in codes.values()):
+            status = 1
+    if bringup.bag_path is not None:
+        print(f"[bringup] bag: {bringup.bag_path}", flush=True)
+    if status == 0 and options.analyze and bringup.bag_path is not None and options.run_dir:
+        from exo_control import analyze
+
+        report = options.run_dir / "report"
+        status = analyze.main([str(bringup.bag_path), "-o", str(report)])
+        print(f"[bringup] report: {report}", flush=True)
+    if options.run_dir is not None:
+        print(f"[bringup] run directory: {options.run_dir}", flush=True)
+    return status
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `ros2 run exo_control bringup`."""
+    if argv is None:
+        argv = _strip_ros_args(sys.argv[1:])
+    try:
+        options = parse_args(argv)
+        return run(options)
+    except ConfigError as exc:
+        print(f"[bringup] error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _strip_ros_args(argv: Sequence[str]) -> list[str]:
+    """Drop a trailing `--ros-args ...` section that `ros2 run` may pass along."""
+    args = list(argv)
+    if "--ros-args" in args:
+        args = args[: args.index("--ros-args")]
+    return args
+
+
+if __name__ == "__main__":
+    sys.exit(main())
