@@ -30,6 +30,8 @@ from exo_control.process_group import BringupError, NodeSpec, ProcessGroup, wait
 
 #: Default time a node gets to come up, s (first start of Python nodes with pinocchio).
 READY_TIMEOUT_S = 60.0
+#: Graph time a WALK scenario without a cycle count runs when no --duration is given, s.
+DEFAULT_WALK_S = 10.0
 #: Topics the recorder takes by default: everything the graph publishes.
 DEFAULT_RECORD_TOPICS = (
     "/exo/joint_states",
@@ -346,6 +348,8 @@ class Bringup:
         wait_until(started, 10.0, f"the supervisor to enter {mode_name}", probe.spin, self.group.check_alive)
         t0 = _stamp_s(probe.last_state)
         duration = self.options.duration_s
+        if mode == MODE_WALK and duration is None and not _gait_cycles(self.scenario_file):
+            duration = DEFAULT_WALK_S
 
         def finished() -> bool:
             state = probe.last_state
@@ -376,12 +380,18 @@ class Bringup:
 
 
 def _scenario_mode(path: Path) -> str:
-    """The supervisor mode a scenario file is played in (`mode:` key, default step_test)."""
-    data = yaml.safe_load(path.read_text()) or {}
-    mode = str(data.get("mode", "step_test")).lower() if isinstance(data, dict) else "step_test"
-    if mode not in ("step_test", "walk"):
-        raise ConfigError(f"scenario {path}: mode must be step_test or walk, not {mode!r}")
-    return mode
+    """The supervisor mode a scenario file is played in: `type: step` or `type: gait`."""
+    from exo_control.trajectories import GaitScenario, load_scenario
+
+    scenario = load_scenario(path)
+    return "walk" if isinstance(scenario, GaitScenario) else "step_test"
+
+
+def _gait_cycles(path: Path) -> int:
+    """Cycles a gait scenario walks before it stops by itself (0: until told)."""
+    from exo_control.trajectories import load_scenario
+
+    return int(getattr(load_scenario(path), "cycles", 0))
 
 
 def _stamp_s(msg: Any) -> float:

@@ -1,6 +1,8 @@
 # Joint-space reference streamed by the trajectory supervisor on /exo/joint_reference.
 # Arrays are parallel to `name`; joints are named as in the robot file (hip, knee, ankle).
-# header.stamp is the time the reference is for (simulated time in lockstep).
+# header.stamp is the time the reference is for: the stamp of the joint state it answers
+# (simulated time in lockstep). A message with no names means "no reference" (IDLE, FAULT):
+# the controller then commands gravity compensation only.
 std_msgs/Header header
 string[] name
 float64[] position      # rad

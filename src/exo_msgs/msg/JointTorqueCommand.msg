@@ -10,8 +10,12 @@ float64[] effort          # total commanded torque, after saturation
 float64[] effort_pd       # Kp(q_ref - q) + Kd(qd_ref - qd), after any ramp
 float64[] effort_gravity  # G(q) part (exoskeleton plus the compensated share of the child)
 bool[] saturated          # true where the total was clipped to the torque limit
-uint8 STATUS_OK = 0
-uint8 STATUS_NO_REFERENCE = 1     # reference missing or stale: PD part is zero
-uint8 STATUS_STATE_STALE = 2      # joint state stale: gravity of the last valid posture
-uint8 STATUS_RAMPING = 3          # PD part ramping in after a reference gap
+# Why the command looks like this (exo_control.impedance.ControlStatus).
+uint8 STATUS_ACTIVE = 0             # full PD + gravity compensation
+uint8 STATUS_RAMPING = 1            # PD part ramping in (start-up, after a gap, gain change)
+uint8 STATUS_REFERENCE_MISSING = 2  # no reference yet: gravity compensation only
+uint8 STATUS_REFERENCE_STALE = 3    # reference older than its timeout: gravity only
+uint8 STATUS_STATE_STALE = 4        # joint state stale: gravity of the last valid posture
+uint8 STATUS_NO_STATE = 5           # no valid joint state yet: zero torque
+uint8 STATUS_SAFE_OUTPUT = 6        # an input was refused: gravity of the last valid posture
 uint8 status

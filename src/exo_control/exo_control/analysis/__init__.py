@@ -1,0 +1,30 @@
+"""Bag analysis of exoskeleton runs: read with rosbags, compute metrics, plot, report.
+
+ROS-free: nothing here imports rclpy. ``bag_reader`` turns a bag into the typed series
+of ``series``; ``metrics`` computes figures on numpy arrays; ``plots`` draws PNGs;
+``report`` writes ``metrics.json`` and ``report.md``. The CLI is ``exo_control.analyze``.
+"""
+
+from exo_control.analysis.bag_reader import (
+    DEFAULT_TOPICS,
+    TopicSpec,
+    exo_typestore,
+    find_msg_dirs,
+    load_exo_bag,
+    read_topics,
+)
+from exo_control.analysis.metrics import MetricsConfig, compute_metrics
+from exo_control.analysis.series import CANONICAL_JOINTS, ExoBagData
+
+__all__ = [
+    "CANONICAL_JOINTS",
+    "DEFAULT_TOPICS",
+    "ExoBagData",
+    "MetricsConfig",
+    "TopicSpec",
+    "compute_metrics",
+    "exo_typestore",
+    "find_msg_dirs",
+    "load_exo_bag",
+    "read_topics",
+]

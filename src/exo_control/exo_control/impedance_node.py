@@ -1,0 +1,325 @@
+"""`ros2 run exo_control impedance_controller`: the gravity-compensating impedance controller.
+
+A thin shell around `exo_control.impedance.ImpedanceController` (Eq. 23 of the
+single-leg paper, u = Kp(q_ref - q) + Kd(qd_ref - qd) + G(q), with G from the pinocchio
+model of the robot file). Event-driven: it computes one command for each joint state it
+receives, so the state-to-command latency is one callback, not a timer phase.
+
+In `lockstep` the command for a state waits for the supervisor's reference for the same
+stamp (at most `reference_sync_timeout_s` of wall time), which makes a simulated run
+deterministic; in `realtime` it uses the newest reference at once.
+
+Topics: subscribes /exo/joint_states (sensor_msgs/JointState), /exo/joint_reference
+(exo_msgs/JointReference); publishes /exo/joint_torque_command
+(exo_msgs/JointTorqueCommand: total, PD and gravity parts, saturation, status),
+/diagnostics. Parameters: see `declare()` below and src/exo_control/README.md; kp, kd,
+torque_limit_nm and human_gravity_fraction can be changed at run time (validated, and
+blended in over pd_ramp_s so the torque never jumps).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from exo_control import ros_util
+from exo_control.errors import ConfigError, ControlError
+from exo_control.impedance import (
+    ControllerConfig,
+    ControlStatus,
+    ImpedanceController,
+    ImpedanceGains,
+    TorqueLimits,
+    TorqueParts,
+    is_fresh,
+)
+from exo_control.leg_model import LegModel, load_robot
+from exo_msgs.msg import JointReference, JointTorqueCommand
+
+NS = 1e-9
+
+
+class ImpedanceControllerNode(Node):
+    """Impedance controller node."""
+
+    def __init__(self) -> None:
+        super().__init__("impedance_controller")
+        self._declare()
+        p = self.get_parameter
+        mode = str(p("control_mode").value)
+        if mode not in ("lockstep", "realtime"):
+            raise ConfigError(f"control_mode must be lockstep or realtime, not {mode!r}")
+        self.lockstep = mode == "lockstep"
+        robot_file = str(p("robot_file").value)
+        if not robot_file:
+            raise ConfigError("parameter robot_file is required")
+        self.spec = load_robot(robot_file)
+        self.model = LegModel(self.spec, chain=str(p("chain").value))
+        self.names = list(self.model.joint_names)
+        self.safe_limits = np.array([j.safe_torque_limit_nm for j in self.spec.joints])
+        self.controller = ImpedanceController(self._config_from(self._current_values()))
+        self.sync_timeout_s = float(p("reference_sync_timeout_s").value)
+
+        # Latest inputs, stored by the callbacks.
+        self._state_index: list[int] | None = None
+        self._ref_index: list[int] | None = None
+        self._ref_q: Any = None
+        self._ref_qd: Any = None
+        self._ref_stamp_ns: int | None = None
+        self._pending: tuple[JointState, float] | None = None
+        self._last_state_stamp = None
+        self._last_state_wall = -np.inf
+        self._last_parts: TorqueParts | None = None
+        self.counts = {"commands": 0, "refused_states": 0, "refused_references": 0,
+                       "sync_timeouts": 0, "stale_state_commands": 0, "saturated": 0}
+        self.last_refusal = ""
+
+        self.cmd_pub = self.create_publisher(JointTorqueCommand, "/exo/joint_torque_command",
+                                             ros_util.LOOP_QOS)
+        self.diag_pub = self.create_publisher(ros_util.DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(JointState, "/exo/joint_states", self._on_state,
+                                 ros_util.LOOP_QOS)
+        self.create_subscription(JointReference, "/exo/joint_reference", self._on_reference,
+                                 ros_util.LOOP_QOS)
+        state_timeout = self.controller.config.state_timeout_s
+        self.create_timer(min(state_timeout / 2.0, 0.05), self._watchdog)
+        self.create_timer(float(p("diagnostics_period_s").value), self._diagnose)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._msg = JointTorqueCommand(name=self.names)
+        g = self.controller.gains
+        self.get_logger().info(
+            f"{self.spec.name} ({self.model.chain.value} chain), {mode}: "
+            f"Kp={g.kp_nm_per_rad.tolist()} Kd={g.kd_nm_s_per_rad.tolist()} "
+            f"limits={self.controller.config.torque_limits.max_torque_nm.tolist()} N·m")
+
+    # -- parameters --------------------------------------------------------------------
+
+    def _declare(self) -> None:
+        d = ros_util.describe
+        self.declare_parameter("robot_file", "", d("robot YAML (config/robots)", read_only=True))
+        self.declare_parameter("control_mode", "lockstep", d("lockstep or realtime", read_only=True))
+        self.declare_parameter("chain", "swing", d("gravity model: swing (hip fixed) or stance "
+                                                   "(foot fixed)", read_only=True))
+        self.declare_parameter("kp", [80.0, 80.0, 50.0],
+                               d("stiffness diagonal Kp (hip, knee, ankle), N·m/rad (Eq. 23)"))
+        self.declare_parameter("kd", [12.0, 12.0, 2.0],
+                               d("damping diagonal Kd, N·m·s/rad (Eq. 23)"))
+        self.declare_parameter("kp_max", [300.0, 300.0, 150.0],
+                               d("ceiling of each Kp entry", read_only=True))
+        self.declare_parameter("kd_max", [30.0, 30.0, 3.0],
+                               d("ceiling of each Kd entry", read_only=True))
+        self.declare_parameter("torque_limit_nm", [0.0, 0.0, 0.0],
+                               d("per-joint torque limit, N·m; 0 takes the robot file's "
+                                 "child-safe cap, which is also the ceiling"))
+        self.declare_parameter("human_gravity_fraction", 1.0,
+                               d("share of the child's own segment weight compensated; the "
+                                 "exoskeleton's weight is always fully compensated",
+                                 float_range=(0.0, 1.0)))
+        self.declare_parameter("state_timeout_s", 0.02,
+                               d("joint state older than this is stale (wall clock)",
+                                 read_only=True, float_range=(0.001, 1.0)))
+        self.declare_parameter("reference_timeout_s", 0.05,
+                               d("reference older than this (vs the state stamp) is stale",
+                                 read_only=True, float_range=(0.001, 5.0)))
+        self.declare_parameter("pd_ramp_s", 0.5, d("time to ramp PD in (start, gaps, gain "
+                                                   "changes)", read_only=True,
+                                                   float_range=(0.001, 10.0)))
+        self.declare_parameter("reference_sync_timeout_s", 0.5,
+                               d("lockstep: wall time to wait for the reference of a state",
+                                 read_only=True, float_range=(0.001, 10.0)))
+        self.declare_parameter("diagnostics_period_s", 1.0,
+                               d("period of /diagnostics", read_only=True,
+                                 float_range=(0.05, 60.0)))
+
+    def _current_values(self) -> dict[str, Any]:
+        names = ("kp", "kd", "kp_max", "kd_max", "torque_limit_nm", "human_gravity_fraction",
+                 "state_timeout_s", "reference_timeout_s", "pd_ramp_s")
+        return {n: self.get_parameter(n).value for n in names}
+
+    def _config_from(self, v: dict[str, Any]) -> ControllerConfig:
+        """One place for the cross-parameter rules; raises ConfigError with the reason."""
+        limits = np.asarray(v["torque_limit_nm"], dtype=float)
+        if limits.shape != (3,) or not np.all(np.isfinite(limits)) or np.any(limits < 0):
+            raise ConfigError(f"torque_limit_nm must be 3 finite values >= 0, got {limits.tolist()}")
+        limits = np.where(limits == 0.0, self.safe_limits, limits)
+        over = limits > self.safe_limits
+        if np.any(over):
+            raise ConfigError(
+                f"torque_limit_nm {limits.tolist()} exceeds the robot file's child-safe caps "
+                f"{self.safe_limits.tolist()} at {[self.names[i] for i in np.flatnonzero(over)]}")
+        gains = ImpedanceGains.from_values(v["kp"], v["kd"], v["kp_max"], v["kd_max"])
+        return ControllerConfig(
+            gains=gains,
+            torque_limits=TorqueLimits.from_values(limits),
+            human_gravity_fraction=float(v["human_gravity_fraction"]),
+            state_timeout_s=float(v["state_timeout_s"]),
+            reference_timeout_s=float(v["reference_timeout_s"]),
+            pd_ramp_s=float(v["pd_ramp_s"]),
+        )
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        values = self._current_values()
+        values.update({prm.name: prm.value for prm in params if prm.name in values})
+        try:
+            config = self._config_from(values)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        update = self.controller.update_gains(config.gains.kp_nm_per_rad,
+                                              config.gains.kd_nm_s_per_rad)
+        if not update.ok:
+            return SetParametersResult(successful=False, reason=update.reason)
+        self.controller.update_limits(config.torque_limits)
+        self.controller.set_human_gravity_fraction(config.human_gravity_fraction)
+        self.get_logger().info("parameters changed: " + ", ".join(
+            f"{prm.name}={prm.value}" for prm in params))
+        return SetParametersResult(successful=True)
+
+    # -- callbacks: validate, store, compute --------------------------------------------
+
+    def _on_reference(self, msg: JointReference) -> None:
+        stamp = ros_util.stamp_ns(msg.header.stamp)
+        if not msg.name:  # "no reference" (IDLE, FAULT)
+            self._ref_q = self._ref_qd = None
+            self._ref_stamp_ns = stamp
+        else:
+            reason = self._store_reference(msg)
+            if reason:
+                self.counts["refused_references"] += 1
+                self.last_refusal = f"reference: {reason}"
+                self.get_logger().warning(f"refused reference: {reason}",
+                                          throttle_duration_sec=1.0)
+                return
+            self._ref_stamp_ns = stamp
+        if self._pending is not None and stamp >= ros_util.stamp_ns(self._pending[0].header.stamp):
+            state, _ = self._pending
+            self._pending = None
+            self._compute(state)
+
+    def _store_reference(self, msg: JointReference) -> str:
+        if self._ref_index is None or [msg.name[i] for i in self._ref_index] != self.names:
+            index = ros_util.index_map(list(msg.name), self.names)
+            if isinstance(index, str):
+                return index
+            self._ref_index = index
+        n = len(self.names)
+        if len(msg.position) != n or len(msg.velocity) not in (0, n):
+            return f"{len(msg.position)} positions / {len(msg.velocity)} velocities for {n} joints"
+        q = np.asarray(msg.position, dtype=float)[self._ref_index]
+        qd = (np.asarray(msg.velocity, dtype=float)[self._ref_index] if len(msg.velocity)
+              else np.zeros(n))
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            return "non-finite position or velocity"
+        self._ref_q, self._ref_qd = q, qd
+        return ""
+
+    def _on_state(self, msg: JointState) -> None:
+        self._last_state_wall = time.monotonic()
+        if self.lockstep and self._ref_in_step(msg):
+            self._pending = (msg, self._last_state_wall)
+            return
+        self._compute(msg)
+
+    def _ref_in_step(self, msg: JointState) -> bool:
+        """Lockstep: should this state wait for its reference (the stream is live)?"""
+        if self._ref_stamp_ns is None:
+            return False
+        return self._ref_stamp_ns < ros_util.stamp_ns(msg.header.stamp)
+
+    def _compute(self, msg: JointState) -> None:
+        stamp_ns = ros_util.stamp_ns(msg.header.stamp)
+        now_s = stamp_ns * NS
+        try:
+            q, qd = self._state_arrays(msg)
+            ref_fresh = self._ref_stamp_ns is not None and self._ref_q is not None and is_fresh(
+                self._ref_stamp_ns * NS, now_s, self.controller.config.reference_timeout_s)
+            parts = self.controller.compute_with_model(
+                q, qd, self._ref_q, self._ref_qd, self.model, True, ref_fresh, now_s=now_s)
+        except (ControlError, ValueError) as exc:
+            self.counts["refused_states"] += 1
+            self.last_refusal = f"state: {exc}"
+            self.get_logger().warning(f"refused joint state: {exc}", throttle_duration_sec=1.0)
+            parts = self.controller.safe_output(ControlStatus.SAFE_OUTPUT)
+        self._last_state_stamp = msg.header.stamp
+        self._publish(parts, msg.header.stamp)
+
+    def _state_arrays(self, msg: JointState) -> tuple[Any, Any]:
+        if self._state_index is None or [msg.name[i] for i in self._state_index] != self.names:
+            index = ros_util.index_map(list(msg.name), self.names)
+            if isinstance(index, str):
+                raise ControlError(index)
+            self._state_index = index
+        n = len(self.names)
+        if len(msg.position) != n or len(msg.velocity) != n:
+            raise ControlError(f"{len(msg.position)} positions / {len(msg.velocity)} velocities "
+                               f"for {n} joints")
+        idx = self._state_index
+        return (np.asarray(msg.position, dtype=float)[idx],
+                np.asarray(msg.velocity, dtype=float)[idx])
+
+    def _publish(self, parts: TorqueParts, state_stamp: Any) -> None:
+        msg = self._msg
+        msg.header.stamp = state_stamp if self.lockstep else self.get_clock().now().to_msg()
+        msg.state_stamp = state_stamp
+        msg.effort = parts.total_nm.tolist()
+        msg.effort_pd = parts.pd_nm.tolist()
+        msg.effort_gravity = parts.gravity_nm.tolist()
+        msg.saturated = [bool(s) for s in parts.saturated]
+        msg.status = int(parts.status)
+        self.cmd_pub.publish(msg)
+        self.counts["commands"] += 1
+        self.counts["saturated"] += int(any(msg.saturated))
+        self._last_parts = parts
+
+    def _watchdog(self) -> None:
+        now = time.monotonic()
+        if self._pending is not None and now - self._pending[1] > self.sync_timeout_s:
+            state, _ = self._pending
+            self._pending = None
+            self.counts["sync_timeouts"] += 1
+            self._compute(state)  # the reference did not come: computed as stale
+            return
+        if self._last_state_stamp is None:
+            return
+        if now - self._last_state_wall > self.controller.config.state_timeout_s:
+            # No fresh state: PD off, gravity of the last valid posture (never a jump up);
+            # the PD part ramps in again once states return. In lockstep nothing moves
+            # while the states stop, so only the real-time controller publishes it.
+            parts = self.controller.safe_output(ControlStatus.STATE_STALE)
+            self.counts["stale_state_commands"] += 1
+            self._last_parts = parts
+            if not self.lockstep:
+                self._publish(parts, self._last_state_stamp)
+            self.get_logger().warning("joint state stale: PD off, gravity only",
+                                      throttle_duration_sec=2.0)
+
+    def _diagnose(self) -> None:
+        parts = self._last_parts
+        level, message = ros_util.OK, parts.reason if parts is not None else "no state yet"
+        if parts is not None and parts.status in (ControlStatus.STATE_STALE,
+                                                  ControlStatus.NO_STATE,
+                                                  ControlStatus.SAFE_OUTPUT,
+                                                  ControlStatus.REFERENCE_STALE):
+            level = ros_util.WARN
+        values: dict[str, object] = dict(self.counts)
+        values["last_refusal"] = self.last_refusal
+        values["status"] = parts.status.name if parts is not None else "NO_STATE"
+        stamp = self._last_state_stamp if self.lockstep and self._last_state_stamp else None
+        self.diag_pub.publish(ros_util.diagnostic(
+            self, "exo_control: impedance_controller", level, message, values, stamp))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of `ros2 run exo_control impedance_controller`."""
+    return ros_util.run_node(ImpedanceControllerNode, args)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

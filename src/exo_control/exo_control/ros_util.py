@@ -1,0 +1,136 @@
+"""Small rclpy helpers shared by the nodes of exo_control and exo_sim.
+
+Only glue lives here (stamps, parameter descriptors, diagnostics, the `main()` shell);
+every decision is taken in the ROS-free cores.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from exo_control.errors import ExoControlError
+
+#: QoS of the 1 kHz loop topics: reliable, shallow (only the newest sample matters).
+LOOP_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
+)
+#: QoS of state-like topics a late joiner must see (supervisor state): latched.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+# diagnostic_msgs levels are single bytes (b"\x00" ...), as rclpy exposes them.
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+
+def stamp_ns(stamp: Time) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def to_stamp(t_ns: int) -> Time:
+    """Integer nanoseconds as a builtin_interfaces/Time."""
+    sec, nanosec = divmod(int(t_ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def describe(
+    description: str,
+    *,
+    read_only: bool = False,
+    float_range: tuple[float, float] | None = None,
+    int_range: tuple[int, int] | None = None,
+    constraints: str = "",
+) -> ParameterDescriptor:
+    """A ParameterDescriptor with an optional numeric range."""
+    d = ParameterDescriptor(description=description, read_only=read_only,
+                            additional_constraints=constraints)
+    if float_range is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float_range[0],
+                                                     to_value=float_range[1], step=0.0)]
+    if int_range is not None:
+        d.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
+    return d
+
+
+def diagnostic(
+    node: Node,
+    name: str,
+    level: bytes,
+    message: str,
+    values: Mapping[str, object],
+    stamp: Time | None = None,
+) -> DiagnosticArray:
+    """One-status DiagnosticArray for `/diagnostics`."""
+    status = DiagnosticStatus(
+        level=level,
+        name=name,
+        message=message,
+        hardware_id=node.get_name(),
+        values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()],
+    )
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp if stamp is not None else node.get_clock().now().to_msg()
+    return array
+
+
+def index_map(names: Sequence[str], expected: Sequence[str]) -> list[int] | str:
+    """Positions of `expected` joints in `names`, or the reason they do not match."""
+    if len(names) != len(expected):
+        return f"{len(names)} joint names {list(names)}, expected {list(expected)}"
+    if len(set(names)) != len(names):
+        return f"duplicate joint names {list(names)}"
+    unknown = [n for n in names if n not in expected]
+    if unknown:
+        return f"unknown joint names {unknown}, expected {list(expected)}"
+    return [list(names).index(n) for n in expected]
+
+
+def run_node(
+    factory: Callable[[], Node],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Any] = SingleThreadedExecutor,
+    config_errors: tuple[type[Exception], ...] = (ExoControlError,),
+) -> int:
+    """The standard `main()`: init, build the node, spin, shut down cleanly.
+
+    A configuration error raised while building the node is printed in one line and
+    gives exit code 2; Ctrl-C or an external shutdown gives 0.
+    """
+    rclpy.init(args=args if args is not None else sys.argv)
+    node: Node | None = None
+    code = 0
+    try:
+        node = factory()
+        executor = executor_factory()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except config_errors as exc:
+        print(f"{getattr(factory, '__name__', 'node')}: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

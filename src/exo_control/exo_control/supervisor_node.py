@@ -1,0 +1,218 @@
+"""`ros2 run exo_control trajectory_supervisor`: the supervisory state machine.
+
+A thin shell around `exo_control.supervisor.Supervisor` (IDLE, HOLD, STEP_TEST, WALK,
+FAULT; transitions as a table). Event-driven on the joint states: for each state it
+publishes the reference for the same stamp (empty in IDLE and FAULT), so a lockstep
+simulation is deterministic and a real-time loop carries no timer phase.
+
+Topics: subscribes /exo/joint_states, /diagnostics (an ERROR from the joint driver is a
+fault); publishes /exo/joint_reference (exo_msgs/JointReference), /exo/supervisor_state
+(exo_msgs/SupervisorState, latched: on every change and every `state_period_s`),
+/diagnostics. Service: /exo/set_mode (exo_msgs/SetMode).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from exo_control import dds_env, ros_util
+from exo_control.errors import ConfigError, ControlError
+from exo_control.leg_model import load_robot
+from exo_control.supervisor import Mode, Supervisor, SupervisorConfig
+from exo_control.trajectories import RangeOfMotion, Scenario, load_scenario
+from exo_msgs.msg import JointReference
+from exo_msgs.msg import SupervisorState as SupervisorStateMsg
+from exo_msgs.srv import SetMode
+
+NS = 1e-9
+
+
+class TrajectorySupervisorNode(Node):
+    """Trajectory supervisor node."""
+
+    def __init__(self) -> None:
+        super().__init__("trajectory_supervisor")
+        d = ros_util.describe
+        self.declare_parameter("robot_file", "", d("robot YAML: range of motion", read_only=True))
+        self.declare_parameter("scenarios_dir", "", d("folder of scenario files named in "
+                                                      "/exo/set_mode (default config/scenarios)",
+                                                      read_only=True))
+        self.declare_parameter("blend_max_velocity_deg_s", [30.0, 30.0, 30.0],
+                               d("per-joint velocity limit of mode-change blends", read_only=True))
+        self.declare_parameter("max_step_deg", [35.0, 45.0, 20.0],
+                               d("largest step of a step scenario, per joint", read_only=True))
+        self.declare_parameter("stop_s", 1.0, d("duration of a smooth stop", read_only=True,
+                                                float_range=(0.05, 10.0)))
+        self.declare_parameter("state_period_s", 0.1, d("period of /exo/supervisor_state",
+                                                        read_only=True, float_range=(0.01, 10.0)))
+        self.declare_parameter("fault_on_driver_error", True,
+                               d("enter FAULT on an ERROR diagnostic of the joint driver",
+                                 read_only=True))
+        p = self.get_parameter
+        robot_file = str(p("robot_file").value)
+        if not robot_file:
+            raise ConfigError("parameter robot_file is required")
+        spec = load_robot(robot_file)
+        self.names = [j.name for j in spec.joints]
+        rom = RangeOfMotion(np.array([j.position_min_rad for j in spec.joints]),
+                            np.array([j.position_max_rad for j in spec.joints]))
+        config = SupervisorConfig(
+            rom=rom,
+            blend_max_velocity_rad_s=tuple(np.radians(p("blend_max_velocity_deg_s").value)),
+            max_step_rad=tuple(np.radians(p("max_step_deg").value)),
+            stop_s=float(p("stop_s").value),
+        )
+        self.supervisor = Supervisor(config)
+        folder = str(p("scenarios_dir").value)
+        self.scenarios_dir = Path(folder) if folder else dds_env.config_dir() / "scenarios"
+        self.state_period_ns = int(float(p("state_period_s").value) * 1e9)
+        self.fault_on_driver_error = bool(p("fault_on_driver_error").value)
+
+        self._index: list[int] | None = None
+        self._last_q: Any = None
+        self._last_stamp = None
+        self._last_snapshot: Any = None
+        self._last_state_pub_ns = -(10**18)
+        self.refused_states = 0
+
+        self.ref_pub = self.create_publisher(JointReference, "/exo/joint_reference",
+                                             ros_util.LOOP_QOS)
+        self.state_pub = self.create_publisher(SupervisorStateMsg, "/exo/supervisor_state",
+                                               ros_util.LATCHED_QOS)
+        self.create_subscription(JointState, "/exo/joint_states", self._on_state,
+                                 ros_util.LOOP_QOS)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        self.create_service(SetMode, "/exo/set_mode", self._on_set_mode)
+        self._ref = JointReference(name=self.names)
+        self._empty_ref = JointReference()
+        self.get_logger().info(f"{spec.name}: IDLE; scenarios from {self.scenarios_dir}")
+
+    # -- joint states: one reference each -------------------------------------------------
+
+    def _on_state(self, msg: JointState) -> None:
+        stamp_ns = ros_util.stamp_ns(msg.header.stamp)
+        q = self._positions(msg)
+        try:
+            sample = self.supervisor.update(stamp_ns * NS, q)
+        except ControlError as exc:
+            self.supervisor.fault(f"bad joint state: {exc}")
+            sample = None
+        self._last_stamp = msg.header.stamp
+        if sample is None:
+            out = self._empty_ref
+        else:
+            out = self._ref
+            out.position = sample.q_rad.tolist()
+            out.velocity = sample.qd_rad_s.tolist()
+            out.acceleration = sample.qdd_rad_s2.tolist()
+        out.header.stamp = msg.header.stamp
+        self.ref_pub.publish(out)
+        self._publish_state(stamp_ns)
+
+    def _positions(self, msg: JointState) -> Any:
+        """Positions in model order, or None (and a logged reason) if the state is unusable."""
+        if self._index is None or [msg.name[i] for i in self._index] != self.names:
+            index = ros_util.index_map(list(msg.name), self.names)
+            if isinstance(index, str):
+                return self._refuse(index)
+            self._index = index
+        if len(msg.position) != len(self.names):
+            return self._refuse(f"{len(msg.position)} positions for {len(self.names)} joints")
+        q = np.asarray(msg.position, dtype=float)[self._index]
+        if not np.all(np.isfinite(q)):
+            return self._refuse("non-finite position")
+        self._last_q = q
+        return q
+
+    def _refuse(self, reason: str) -> None:
+        self.refused_states += 1
+        self.get_logger().warning(f"refused joint state: {reason}", throttle_duration_sec=1.0)
+        return None
+
+    def _publish_state(self, stamp_ns: int, force: bool = False) -> None:
+        snap = self.supervisor.snapshot()
+        changed = self._last_snapshot is None or (
+            snap.mode, snap.segment_index, snap.blending, snap.cycle_count, snap.fault_reason,
+            snap.scenario_name) != (
+            self._last_snapshot.mode, self._last_snapshot.segment_index,
+            self._last_snapshot.blending, self._last_snapshot.cycle_count,
+            self._last_snapshot.fault_reason, self._last_snapshot.scenario_name)
+        if not (force or changed or stamp_ns - self._last_state_pub_ns >= self.state_period_ns):
+            return
+        if changed and self._last_snapshot is not None and snap.mode != self._last_snapshot.mode:
+            self.get_logger().info(f"{self._last_snapshot.mode.name} -> {snap.mode.name}"
+                                   + (f": {snap.fault_reason}" if snap.fault_reason else ""))
+        self._last_snapshot = snap
+        self._last_state_pub_ns = stamp_ns
+        msg = SupervisorStateMsg(
+            mode=int(snap.mode), mode_name=snap.mode_name, scenario=snap.scenario_name,
+            segment_index=max(snap.segment_index, 0), time_in_segment=snap.time_in_segment_s,
+            cycle=snap.cycle_count, blending=snap.blending, fault_reason=snap.fault_reason)
+        msg.header.stamp = ros_util.to_stamp(stamp_ns)
+        self.state_pub.publish(msg)
+
+    # -- service and faults --------------------------------------------------------------
+
+    def _on_set_mode(self, req: SetMode.Request, res: SetMode.Response) -> SetMode.Response:
+        res.previous_mode = int(self.supervisor.mode)
+        try:
+            mode = Mode(req.mode)
+        except ValueError:
+            res.success, res.message = False, f"unknown mode {req.mode} (0..{len(Mode) - 1})"
+            res.current_mode = res.previous_mode
+            return res
+        if self._last_stamp is None:
+            res.success, res.message = False, "no joint state received yet"
+            res.current_mode = res.previous_mode
+            return res
+        now_s = ros_util.stamp_ns(self._last_stamp) * NS
+        try:
+            scenario = self._scenario(req.scenario) if req.scenario else None
+            ok, message = self.supervisor.request(mode, scenario, now_s=now_s,
+                                                  q_measured_rad=self._last_q)
+        except (ConfigError, ControlError) as exc:
+            ok, message = False, str(exc)
+        res.success, res.message = ok, message
+        res.current_mode = int(self.supervisor.mode)
+        (self.get_logger().info if ok else self.get_logger().warning)(
+            f"set_mode {mode.name}{' ' + req.scenario if req.scenario else ''}: {message}")
+        self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
+        return res
+
+    def _scenario(self, value: str) -> Scenario:
+        path = Path(value)
+        if not path.is_file():
+            for candidate in (self.scenarios_dir / value, self.scenarios_dir / f"{value}.yaml"):
+                if candidate.is_file():
+                    path = candidate
+                    break
+            else:
+                raise ConfigError(f"no scenario '{value}' (a file, or a name in {self.scenarios_dir})")
+        return load_scenario(path)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        if not self.fault_on_driver_error:
+            return
+        for status in msg.status:
+            if status.level == DiagnosticStatus.ERROR and "joint_driver" in status.name:
+                if self.supervisor.mode is not Mode.FAULT:
+                    self.supervisor.fault(f"{status.name}: {status.message}")
+                    if self._last_stamp is not None:
+                        self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of `ros2 run exo_control trajectory_supervisor`."""
+    return ros_util.run_node(TrajectorySupervisorNode, args)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
