@@ -37,7 +37,6 @@ setup(
             'impedance_controller = exo_control.impedance_node:main',
             'bringup = exo_control.bringup:main',
             'bag_recorder = exo_control.bag_recorder:main',
-            'bag_replay = exo_control.bag_replay:main',
             'analyze = exo_control.analyze:main',
         ],
     },
