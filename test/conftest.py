@@ -56,7 +56,9 @@ def ros_env(ros_domain: int, tmp_path_factory: pytest.TempPathFactory) -> dict[s
 
     install = ROOT / "ros_ws" / "install"
     if not (install / "setup.bash").is_file():
-        pytest.fail("ros_ws/install is missing: run ros_ws/setup.sh (the README's test command does)")
+        pytest.fail(
+            "ros_ws/install is missing: run ros_ws/setup.sh (the README's test command does)"
+        )
     if "exo_msgs" not in os.environ.get("AMENT_PREFIX_PATH", ""):
         pytest.fail("the workspace is not sourced: source ros_ws/env.sh before pytest")
     ros_home = tmp_path_factory.mktemp("ros_home")

@@ -2,21 +2,21 @@
 
 from setuptools import find_packages, setup
 
-package_name = 'exo_drivers'
+package_name = "exo_drivers"
 
 setup(
     name=package_name,
-    version='0.1.0',
-    packages=find_packages(exclude=['test']),
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
     data_files=[
-        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml', 'README.md']),
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml", "README.md"]),
     ],
-    install_requires=['setuptools'],
+    install_requires=["setuptools"],
     zip_safe=True,
-    maintainer='exo-stack maintainers',
-    maintainer_email='maintainers@exo-stack.invalid',
-    description='Hardware drivers of the exoskeleton: Maxon EPOS4 over CANopen, footplates.',
-    license='Apache-2.0',
-    entry_points={'console_scripts': []},
+    maintainer="exo-stack maintainers",
+    maintainer_email="maintainers@exo-stack.invalid",
+    description="Hardware drivers of the exoskeleton: Maxon EPOS4 over CANopen, footplates.",
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
 )

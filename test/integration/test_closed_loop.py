@@ -7,6 +7,7 @@ is recorded by the bag recorder and read back from the bag, as a user would.
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Any
 
@@ -43,20 +44,29 @@ def _ns(stamp: Any) -> int:
 
 
 @pytest.fixture(scope="module")
-def paper_run(ros_env: dict[str, str], rclpy_context: None,
-              tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+def paper_run(
+    ros_env: dict[str, str], rclpy_context: None, tmp_path_factory: pytest.TempPathFactory
+) -> dict[str, Any]:
     from exo_control.bringup import Bringup, RunOptions
 
     run_dir = tmp_path_factory.mktemp("paper_step")
-    options = RunOptions(robot="sle_paper", scenario="paper_step", control_mode="lockstep",
-                         run_dir=run_dir, record=True, analyze=False,
-                         domain_id=int(ros_env["ROS_DOMAIN_ID"]), scenario_timeout_s=600)
+    options = RunOptions(
+        robot="sle_paper",
+        scenario="paper_step",
+        control_mode="lockstep",
+        run_dir=run_dir,
+        record=True,
+        analyze=False,
+        domain_id=int(ros_env["ROS_DOMAIN_ID"]),
+        scenario_timeout_s=600,
+    )
     with Bringup(options) as bringup:
         bringup.start()
         ended = bringup.run_scenario()
         bag = bringup.bag_path
-    assert bringup.group.exit_codes and all(c == 0 for c in bringup.group.exit_codes.values()), \
+    assert bringup.group.exit_codes and all(c == 0 for c in bringup.group.exit_codes.values()), (
         bringup.group.exit_codes
+    )
     assert bag is not None
     return {"ended": ended, "bag": bag, "data": read_loop(bag)}
 
@@ -64,8 +74,8 @@ def paper_run(ros_env: dict[str, str], rclpy_context: None,
 def segment_ends(ref: dict[int, Any], cmd: dict[int, Any]) -> list[int]:
     """State stamps of the last commanded sample of each constant-reference segment."""
     stamps = sorted(set(ref) & set(cmd))
-    ends = [a for a, b in zip(stamps, stamps[1:]) if np.any(np.abs(ref[b] - ref[a]) > 1e-12)]
-    return ends + [stamps[-1]]
+    ends = [a for a, b in itertools.pairwise(stamps) if np.any(np.abs(ref[b] - ref[a]) > 1e-12)]
+    return [*ends, stamps[-1]]
 
 
 def test_scenario_ends_in_hold(paper_run: dict[str, Any]) -> None:

@@ -33,35 +33,50 @@ def console_scripts(package: str) -> list[str]:
 #: How each node executable is started (parameters it requires) and what it must offer.
 NODES = {
     ("exo_sim", "sim_joint_driver"): NodeSpec(
-        "sim_joint_driver", "exo_sim", "sim_joint_driver",
+        "sim_joint_driver",
+        "exo_sim",
+        "sim_joint_driver",
         param_files=(PARAMS / "sim_joint_driver.yaml",),
         parameters={"robot_file": str(ROBOT), "control_mode": "lockstep"},
-        publishes=("/exo/joint_states",), services=("/exo/driver/reset",)),
+        publishes=("/exo/joint_states",),
+        services=("/exo/driver/reset",),
+    ),
     ("exo_control", "impedance_controller"): NodeSpec(
-        "impedance_controller", "exo_control", "impedance_controller",
+        "impedance_controller",
+        "exo_control",
+        "impedance_controller",
         param_files=(PARAMS / "impedance_controller.yaml",),
         parameters={"robot_file": str(ROBOT), "control_mode": "lockstep"},
-        publishes=("/exo/joint_torque_command",)),
+        publishes=("/exo/joint_torque_command",),
+    ),
     ("exo_control", "trajectory_supervisor"): NodeSpec(
-        "trajectory_supervisor", "exo_control", "trajectory_supervisor",
+        "trajectory_supervisor",
+        "exo_control",
+        "trajectory_supervisor",
         param_files=(PARAMS / "trajectory_supervisor.yaml",),
         parameters={"robot_file": str(ROBOT)},
         publishes=("/exo/joint_reference", "/exo/supervisor_state"),
-        services=("/exo/set_mode",)),
+        services=("/exo/set_mode",),
+    ),
 }
 #: Command-line tools: started with --help, must exit 0.
 TOOLS = {("exo_control", "bringup"), ("exo_control", "analyze")}
 
 
 def test_every_console_script_is_covered() -> None:
-    documented = {(pkg, exe) for pkg in ("exo_control", "exo_sim", "exo_drivers")
-                  for exe in console_scripts(pkg)}
+    documented = {
+        (pkg, exe)
+        for pkg in ("exo_control", "exo_sim", "exo_drivers")
+        for exe in console_scripts(pkg)
+    }
     covered = set(NODES) | TOOLS | {("exo_control", "bag_recorder")}
     assert documented == covered
 
 
-@pytest.mark.parametrize("package,executable", sorted(
-    {(p, e) for p in ("exo_control", "exo_sim") for e in console_scripts(p)}))
+@pytest.mark.parametrize(
+    "package,executable",
+    sorted({(p, e) for p in ("exo_control", "exo_sim") for e in console_scripts(p)}),
+)
 def test_executable_installed_where_ros2_run_looks(package: str, executable: str) -> None:
     path = INSTALL / package / "lib" / package / executable
     assert path.is_file() and os.access(path, os.X_OK), path
@@ -71,23 +86,37 @@ def test_executable_installed_where_ros2_run_looks(package: str, executable: str
 def test_node_starts_and_stops_cleanly(key: tuple[str, str], group: Any, probe: Any) -> None:
     spec = NODES[key]
     group.start(spec)
-    wait_until(lambda: not probe.missing(spec), 60.0, f"{spec.name} to come up",
-               probe.spin, group.check_alive)
+    wait_until(
+        lambda: not probe.missing(spec),
+        60.0,
+        f"{spec.name} to come up",
+        probe.spin,
+        group.check_alive,
+    )
     assert group.stop(spec.name) == {spec.name: 0}
 
 
 @pytest.mark.parametrize("tool", sorted(TOOLS))
 def test_tool_help(tool: tuple[str, str], ros_env: dict[str, str]) -> None:
     package, exe = tool
-    out = subprocess.run([str(INSTALL / package / "lib" / package / exe), "--help"],
-                         env=ros_env, capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [str(INSTALL / package / "lib" / package / exe), "--help"],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
     assert "usage" in out.stdout.lower()
 
 
 def test_node_refuses_missing_robot_file(group: Any) -> None:
-    spec = NodeSpec("impedance_controller", "exo_control", "impedance_controller",
-                    parameters={"robot_file": "/nonexistent/robot.yaml"})
+    spec = NodeSpec(
+        "impedance_controller",
+        "exo_control",
+        "impedance_controller",
+        parameters={"robot_file": "/nonexistent/robot.yaml"},
+    )
     proc = group.start(spec)
     code = proc.popen.wait(timeout=60)
     proc.streamer.join(timeout=5)
@@ -105,15 +134,21 @@ def test_dds_sockets_stay_on_loopback(group: Any, probe: Any) -> None:
     for spec in specs:
         group.start(spec)
     for spec in specs:
-        wait_until(lambda s=spec: not probe.missing(s), 60.0, f"{spec.name} to come up",
-                   probe.spin, group.check_alive)
+        wait_until(
+            lambda s=spec: not probe.missing(s),
+            60.0,
+            f"{spec.name} to come up",
+            probe.spin,
+            group.check_alive,
+        )
     pids = [p.popen.pid for p in group.processes] + [os.getpid()]
     socks = {pid: process_sockets(pid) for pid in pids}
     assert all(socks.values()), "every participant opens at least one UDP socket"
     bad = {pid: non_loopback(s) for pid, s in socks.items() if non_loopback(s)}
     assert not bad, f"sockets off loopback: {bad}"
-    assert all(s.local.startswith("127.") for ss in socks.values() for s in ss
-               if s.proto == "udp"), socks
+    assert all(
+        s.local.startswith("127.") for ss in socks.values() for s in ss if s.proto == "udp"
+    ), socks
 
 
 def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
@@ -128,10 +163,14 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
     node = probe.node
     states: list[Any] = []
     node.create_subscription(JointState, "/exo/joint_states", states.append, ros_util.LOOP_QOS)
-    pub = node.create_publisher(JointTorqueCommand, "/exo/joint_torque_command",
-                                ros_util.LOOP_QOS)
-    wait_until(lambda: bool(states) and pub.get_subscription_count() > 0, 60.0,
-               "the driver's first state", probe.spin, group.check_alive)
+    pub = node.create_publisher(JointTorqueCommand, "/exo/joint_torque_command", ros_util.LOOP_QOS)
+    wait_until(
+        lambda: bool(states) and pub.get_subscription_count() > 0,
+        60.0,
+        "the driver's first state",
+        probe.spin,
+        group.check_alive,
+    )
     stamp = states[-1].header.stamp
     names = ["hip", "knee", "ankle"]
     bad = [
@@ -143,21 +182,36 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
     for joint_names, effort, _ in bad:
         pub.publish(JointTorqueCommand(state_stamp=stamp, name=joint_names, effort=effort))
     proc = group.processes[0]
-    wait_until(lambda: proc.streamer.tail(50).count("rejected torque command") >= 1, 10.0,
-               "the rejection log", probe.spin, group.check_alive)
+    wait_until(
+        lambda: proc.streamer.tail(50).count("rejected torque command") >= 1,
+        10.0,
+        "the rejection log",
+        probe.spin,
+        group.check_alive,
+    )
     # None of them advanced simulated time: the state is still the first one.
     probe.spin(0.2)
     assert all(ros_util.stamp_ns(s.header.stamp) == ros_util.stamp_ns(stamp) for s in states)
     # A valid command for that state is integrated: time advances by one period and the
     # applied torque is the command's, saturated to the child-safe cap (60 N·m at the hip).
     count = len(states)
-    pub.publish(JointTorqueCommand(state_stamp=stamp, name=["ankle", "hip", "knee"],
-                                   effort=[0.5, 100.0, -1.0]))
-    wait_until(lambda: any(ros_util.stamp_ns(s.header.stamp) > ros_util.stamp_ns(stamp)
-                           for s in states[count:]), 10.0, "the next state",
-               probe.spin, group.check_alive)
-    after = next(s for s in states[count:]
-                 if ros_util.stamp_ns(s.header.stamp) > ros_util.stamp_ns(stamp))
+    pub.publish(
+        JointTorqueCommand(
+            state_stamp=stamp, name=["ankle", "hip", "knee"], effort=[0.5, 100.0, -1.0]
+        )
+    )
+    wait_until(
+        lambda: any(
+            ros_util.stamp_ns(s.header.stamp) > ros_util.stamp_ns(stamp) for s in states[count:]
+        ),
+        10.0,
+        "the next state",
+        probe.spin,
+        group.check_alive,
+    )
+    after = next(
+        s for s in states[count:] if ros_util.stamp_ns(s.header.stamp) > ros_util.stamp_ns(stamp)
+    )
     assert ros_util.stamp_ns(after.header.stamp) - ros_util.stamp_ns(stamp) == 1_000_000
     assert list(after.effort) == pytest.approx([60.0, -1.0, 0.5])
     log = proc.streamer.tail(200)

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
+
 from exo_control.errors import ConfigError, ControlError
 from exo_control.impedance import (
     PAPER_KD_NM_S_PER_RAD,
@@ -19,7 +21,6 @@ from exo_control.impedance import (
     lyapunov_v,
     lyapunov_v_dot,
 )
-from scipy.integrate import solve_ivp
 
 RNG_SEED = 20230606
 BIG_LIMITS = TorqueLimits.from_values([1e6, 1e6, 1e6])

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+
 from exo_control.anthropometrics import (
     FOOTPLATE_LENGTH_M,
     PAPER_EXO_PARTS,

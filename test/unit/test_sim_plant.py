@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 import pytest
+
 from exo_sim.errors import (
     CommandRejected,
     IntegrationError,

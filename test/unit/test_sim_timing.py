@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from exo_sim.errors import SimConfigError, TimingError
 from exo_sim.timing import (
     DeadlineMonitor,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from exo_control.errors import ControlError, TransitionError
 from exo_control.supervisor import (
     TRANSITIONS,

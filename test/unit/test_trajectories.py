@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from exo_control.errors import ConfigError
 from exo_control.trajectories import (
     CLINICAL_TO_CONVENTION_SIGN,

@@ -39,14 +39,20 @@ class BagRecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("bag_recorder")
         d = ParameterDescriptor
-        self.declare_parameter("output", "", d(description="bag directory to create", read_only=True))
+        self.declare_parameter(
+            "output", "", d(description="bag directory to create", read_only=True)
+        )
         self.declare_parameter(
             "topics", [""], d(description="topics to record; empty: every topic", read_only=True)
         )
         self.declare_parameter("storage", "mcap", d(description="mcap or sqlite3", read_only=True))
         self.declare_parameter("max_bag_size_mb", 0.0, d(description="split size, MB (0: none)"))
-        self.declare_parameter("max_bag_duration_s", 0.0, d(description="split duration, s (0: none)"))
-        self.declare_parameter("discovery_period_s", 0.2, d(description="topic discovery period, s"))
+        self.declare_parameter(
+            "max_bag_duration_s", 0.0, d(description="split duration, s (0: none)")
+        )
+        self.declare_parameter(
+            "discovery_period_s", 0.2, d(description="topic discovery period, s")
+        )
         self.declare_parameter("start_paused", False, d(description="wait for /exo/recorder/start"))
         output = str(self.get_parameter("output").value)
         if not output:
@@ -90,7 +96,9 @@ class BagRecorderNode(Node):
                 qos.reliability = ReliabilityPolicy.RELIABLE
             else:
                 qos.reliability = ReliabilityPolicy.BEST_EFFORT
-            if all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers):
+            if all(
+                p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers
+            ):
                 qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
             msg_class = _message_class(types[0])
             self._subs[topic] = self.create_subscription(

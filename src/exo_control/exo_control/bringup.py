@@ -123,8 +123,10 @@ def load_graph(path: Path) -> Graph:
                     name=str(entry["name"]),
                     package=str(entry["package"]),
                     executable=str(entry["executable"]),
-                    **{k: tuple(entry.get(k, ())) for k in
-                       ("params", "inputs", "publishes", "subscribes", "services")},
+                    **{
+                        k: tuple(entry.get(k, ()))
+                        for k in ("params", "inputs", "publishes", "subscribes", "services")
+                    },
                 )
             )
         except KeyError as exc:
@@ -137,7 +139,10 @@ def resolve_config_path(value: str, sub: str) -> Path:
     path = Path(value)
     if path.is_file():
         return path.resolve()
-    for candidate in (dds_env.config_dir() / sub / value, dds_env.config_dir() / sub / f"{value}.yaml"):
+    for candidate in (
+        dds_env.config_dir() / sub / value,
+        dds_env.config_dir() / sub / f"{value}.yaml",
+    ):
         if candidate.is_file():
             return candidate.resolve()
     raise ConfigError(f"no such {sub[:-1]} file: {value} (looked in {dds_env.config_dir() / sub})")
@@ -295,7 +300,7 @@ class Bringup:
         Raises:
             BringupError: naming each node that did not come up and what it lacked.
         """
-        assert self.probe is not None  # noqa: S101 - set by start()
+        assert self.probe is not None
         probe = self.probe
         deadline = time.monotonic() + self.options.ready_timeout_s
         pending = list(specs)
@@ -305,7 +310,9 @@ class Bringup:
             if not pending:
                 break
             if time.monotonic() > deadline:
-                detail = "; ".join(f"{s.name}: missing {', '.join(probe.missing(s))}" for s in pending)
+                detail = "; ".join(
+                    f"{s.name}: missing {', '.join(probe.missing(s))}" for s in pending
+                )
                 raise BringupError(
                     f"{len(pending)} node(s) did not come up within "
                     f"{self.options.ready_timeout_s:.0f} s: {detail}"
@@ -314,7 +321,7 @@ class Bringup:
 
     def _wait_recorder_connected(self, specs: Sequence[NodeSpec]) -> None:
         """The recorder subscribes to topics as they appear; wait for the graph's."""
-        assert self.probe is not None  # noqa: S101
+        assert self.probe is not None
         node = self.probe.node
         wanted = {t for s in specs for t in s.publishes if t in self.options.record_topics}
 
@@ -322,8 +329,13 @@ class Bringup:
             subs = {t for t, _ in node.get_subscriber_names_and_types_by_node("bag_recorder", "/")}
             return wanted <= subs
 
-        wait_until(connected, self.options.ready_timeout_s, f"the recorder to subscribe to {sorted(wanted)}",
-                   self.probe.spin, self.group.check_alive)
+        wait_until(
+            connected,
+            self.options.ready_timeout_s,
+            f"the recorder to subscribe to {sorted(wanted)}",
+            self.probe.spin,
+            self.group.check_alive,
+        )
 
     def run_scenario(self) -> str:
         """Play the scenario file and wait for its end; return how it ended.
@@ -334,7 +346,7 @@ class Bringup:
         Raises:
             BringupError: the supervisor faulted or the scenario overran its timeout.
         """
-        assert self.probe is not None and self.scenario_file is not None  # noqa: S101
+        assert self.probe is not None and self.scenario_file is not None
         probe = self.probe
         mode_name = str(_scenario_mode(self.scenario_file))
         mode = MODE_NAMES[mode_name]
@@ -345,7 +357,13 @@ class Bringup:
         def started() -> bool:
             return probe.last_state is not None and probe.last_state.mode == mode
 
-        wait_until(started, 10.0, f"the supervisor to enter {mode_name}", probe.spin, self.group.check_alive)
+        wait_until(
+            started,
+            10.0,
+            f"the supervisor to enter {mode_name}",
+            probe.spin,
+            self.group.check_alive,
+        )
         t0 = _stamp_s(probe.last_state)
         duration = self.options.duration_s
         if mode == MODE_WALK and duration is None and not _gait_cycles(self.scenario_file):
@@ -359,8 +377,13 @@ class Bringup:
                 return True
             return duration is not None and _stamp_s(state) - t0 >= duration
 
-        wait_until(finished, timeout, f"the end of scenario {self.scenario_file.name}",
-                   probe.spin, self.group.check_alive)
+        wait_until(
+            finished,
+            timeout,
+            f"the end of scenario {self.scenario_file.name}",
+            probe.spin,
+            self.group.check_alive,
+        )
         state = probe.last_state
         return f"{state.mode_name} after {_stamp_s(state) - t0:.3f} s of graph time"
 
@@ -412,8 +435,11 @@ def parse_args(argv: Sequence[str] | None) -> RunOptions:
     )
     parser.add_argument("--graph", default="sim", help="graph file or name in config/graphs")
     parser.add_argument("--robot", default="sle_paper", help="robot file or name in config/robots")
-    parser.add_argument("--scenario", default="paper_step",
-                        help="scenario file or name in config/scenarios; 'none' to only bring up")
+    parser.add_argument(
+        "--scenario",
+        default="paper_step",
+        help="scenario file or name in config/scenarios; 'none' to only bring up",
+    )
     parser.add_argument("--control-mode", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument("--name", help="run name: output goes to runs/<name>/")
     parser.add_argument("--run-dir", type=Path, help="output directory (overrides --name)")
@@ -422,8 +448,12 @@ def parse_args(argv: Sequence[str] | None) -> RunOptions:
     parser.add_argument("--duration", type=float, help="graph time to run a WALK scenario, s")
     parser.add_argument("--timeout", type=float, default=900.0, help="wall-clock limit, s")
     parser.add_argument("--ready-timeout", type=float, default=READY_TIMEOUT_S)
-    parser.add_argument("--dds", choices=("loopback", "network"), default="loopback",
-                        help="DDS profile of config/dds (network only for multi-machine use)")
+    parser.add_argument(
+        "--dds",
+        choices=("loopback", "network"),
+        default="loopback",
+        help="DDS profile of config/dds (network only for multi-machine use)",
+    )
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the whole graph")
     args = parser.parse_args(argv)
     root = dds_env.repo_root()
@@ -448,9 +478,12 @@ def run(options: RunOptions) -> int:
     """Bring up, play, stop, analyse; return the process exit code."""
     status = 0
     bringup = Bringup(options)
-    print(f"[bringup] graph '{bringup.graph.name}', robot {bringup.robot_file.name}, "
-          f"scenario {bringup.scenario_file.name if bringup.scenario_file else 'none'}, "
-          f"{options.control_mode}; output {options.run_dir}", flush=True)
+    print(
+        f"[bringup] graph '{bringup.graph.name}', robot {bringup.robot_file.name}, "
+        f"scenario {bringup.scenario_file.name if bringup.scenario_file else 'none'}, "
+        f"{options.control_mode}; output {options.run_dir}",
+        flush=True,
+    )
     try:
         bringup.start()
         print("[bringup] every node is up and connected", flush=True)
@@ -460,7 +493,7 @@ def run(options: RunOptions) -> int:
             print("[bringup] running; Ctrl-C stops the graph", flush=True)
             while True:
                 bringup.group.check_alive()
-                assert bringup.probe is not None  # noqa: S101
+                assert bringup.probe is not None
                 bringup.probe.spin(0.2)
     except KeyboardInterrupt:
         print("[bringup] interrupted", flush=True)

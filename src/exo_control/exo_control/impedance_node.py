@@ -76,17 +76,24 @@ class ImpedanceControllerNode(Node):
         self._last_state_stamp = None
         self._last_state_wall = -np.inf
         self._last_parts: TorqueParts | None = None
-        self.counts = {"commands": 0, "refused_states": 0, "refused_references": 0,
-                       "sync_timeouts": 0, "stale_state_commands": 0, "saturated": 0}
+        self.counts = {
+            "commands": 0,
+            "refused_states": 0,
+            "refused_references": 0,
+            "sync_timeouts": 0,
+            "stale_state_commands": 0,
+            "saturated": 0,
+        }
         self.last_refusal = ""
 
-        self.cmd_pub = self.create_publisher(JointTorqueCommand, "/exo/joint_torque_command",
-                                             ros_util.LOOP_QOS)
+        self.cmd_pub = self.create_publisher(
+            JointTorqueCommand, "/exo/joint_torque_command", ros_util.LOOP_QOS
+        )
         self.diag_pub = self.create_publisher(ros_util.DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "/exo/joint_states", self._on_state,
-                                 ros_util.LOOP_QOS)
-        self.create_subscription(JointReference, "/exo/joint_reference", self._on_reference,
-                                 ros_util.LOOP_QOS)
+        self.create_subscription(JointState, "/exo/joint_states", self._on_state, ros_util.LOOP_QOS)
+        self.create_subscription(
+            JointReference, "/exo/joint_reference", self._on_reference, ros_util.LOOP_QOS
+        )
         state_timeout = self.controller.config.state_timeout_s
         self.create_timer(min(state_timeout / 2.0, 0.05), self._watchdog)
         self.create_timer(float(p("diagnostics_period_s").value), self._diagnose)
@@ -96,63 +103,123 @@ class ImpedanceControllerNode(Node):
         self.get_logger().info(
             f"{self.spec.name} ({self.model.chain.value} chain), {mode}: "
             f"Kp={g.kp_nm_per_rad.tolist()} Kd={g.kd_nm_s_per_rad.tolist()} "
-            f"limits={self.controller.config.torque_limits.max_torque_nm.tolist()} N·m")
+            f"limits={self.controller.config.torque_limits.max_torque_nm.tolist()} N·m"
+        )
 
     # -- parameters --------------------------------------------------------------------
 
     def _declare(self) -> None:
         d = ros_util.describe
         self.declare_parameter("robot_file", "", d("robot YAML (config/robots)", read_only=True))
-        self.declare_parameter("control_mode", "lockstep", d("lockstep or realtime", read_only=True))
-        self.declare_parameter("chain", "swing", d("gravity model: swing (hip fixed) or stance "
-                                                   "(foot fixed)", read_only=True))
-        self.declare_parameter("kp", [80.0, 80.0, 50.0],
-                               d("stiffness diagonal Kp (hip, knee, ankle), N·m/rad (Eq. 23)"))
-        self.declare_parameter("kd", [12.0, 12.0, 2.0],
-                               d("damping diagonal Kd, N·m·s/rad (Eq. 23)"))
-        self.declare_parameter("kp_max", [300.0, 300.0, 150.0],
-                               d("ceiling of each Kp entry", read_only=True))
-        self.declare_parameter("kd_max", [30.0, 30.0, 3.0],
-                               d("ceiling of each Kd entry", read_only=True))
-        self.declare_parameter("torque_limit_nm", [0.0, 0.0, 0.0],
-                               d("per-joint torque limit, N·m; 0 takes the robot file's "
-                                 "child-safe cap, which is also the ceiling"))
-        self.declare_parameter("human_gravity_fraction", 1.0,
-                               d("share of the child's own segment weight compensated; the "
-                                 "exoskeleton's weight is always fully compensated",
-                                 float_range=(0.0, 1.0)))
-        self.declare_parameter("state_timeout_s", 0.02,
-                               d("joint state older than this is stale (wall clock)",
-                                 read_only=True, float_range=(0.001, 1.0)))
-        self.declare_parameter("reference_timeout_s", 0.05,
-                               d("reference older than this (vs the state stamp) is stale",
-                                 read_only=True, float_range=(0.001, 5.0)))
-        self.declare_parameter("pd_ramp_s", 0.5, d("time to ramp PD in (start, gaps, gain "
-                                                   "changes)", read_only=True,
-                                                   float_range=(0.001, 10.0)))
-        self.declare_parameter("reference_sync_timeout_s", 0.5,
-                               d("lockstep: wall time to wait for the reference of a state",
-                                 read_only=True, float_range=(0.001, 10.0)))
-        self.declare_parameter("diagnostics_period_s", 1.0,
-                               d("period of /diagnostics", read_only=True,
-                                 float_range=(0.05, 60.0)))
+        self.declare_parameter(
+            "control_mode", "lockstep", d("lockstep or realtime", read_only=True)
+        )
+        self.declare_parameter(
+            "chain",
+            "swing",
+            d("gravity model: swing (hip fixed) or stance (foot fixed)", read_only=True),
+        )
+        self.declare_parameter(
+            "kp",
+            [80.0, 80.0, 50.0],
+            d("stiffness diagonal Kp (hip, knee, ankle), N·m/rad (Eq. 23)"),
+        )
+        self.declare_parameter(
+            "kd", [12.0, 12.0, 2.0], d("damping diagonal Kd, N·m·s/rad (Eq. 23)")
+        )
+        self.declare_parameter(
+            "kp_max", [300.0, 300.0, 150.0], d("ceiling of each Kp entry", read_only=True)
+        )
+        self.declare_parameter(
+            "kd_max", [30.0, 30.0, 3.0], d("ceiling of each Kd entry", read_only=True)
+        )
+        self.declare_parameter(
+            "torque_limit_nm",
+            [0.0, 0.0, 0.0],
+            d(
+                "per-joint torque limit, N·m; 0 takes the robot file's "
+                "child-safe cap, which is also the ceiling"
+            ),
+        )
+        self.declare_parameter(
+            "human_gravity_fraction",
+            1.0,
+            d(
+                "share of the child's own segment weight compensated; the "
+                "exoskeleton's weight is always fully compensated",
+                float_range=(0.0, 1.0),
+            ),
+        )
+        self.declare_parameter(
+            "state_timeout_s",
+            0.02,
+            d(
+                "joint state older than this is stale (wall clock)",
+                read_only=True,
+                float_range=(0.001, 1.0),
+            ),
+        )
+        self.declare_parameter(
+            "reference_timeout_s",
+            0.05,
+            d(
+                "reference older than this (vs the state stamp) is stale",
+                read_only=True,
+                float_range=(0.001, 5.0),
+            ),
+        )
+        self.declare_parameter(
+            "pd_ramp_s",
+            0.5,
+            d(
+                "time to ramp PD in (start, gaps, gain changes)",
+                read_only=True,
+                float_range=(0.001, 10.0),
+            ),
+        )
+        self.declare_parameter(
+            "reference_sync_timeout_s",
+            0.5,
+            d(
+                "lockstep: wall time to wait for the reference of a state",
+                read_only=True,
+                float_range=(0.001, 10.0),
+            ),
+        )
+        self.declare_parameter(
+            "diagnostics_period_s",
+            1.0,
+            d("period of /diagnostics", read_only=True, float_range=(0.05, 60.0)),
+        )
 
     def _current_values(self) -> dict[str, Any]:
-        names = ("kp", "kd", "kp_max", "kd_max", "torque_limit_nm", "human_gravity_fraction",
-                 "state_timeout_s", "reference_timeout_s", "pd_ramp_s")
+        names = (
+            "kp",
+            "kd",
+            "kp_max",
+            "kd_max",
+            "torque_limit_nm",
+            "human_gravity_fraction",
+            "state_timeout_s",
+            "reference_timeout_s",
+            "pd_ramp_s",
+        )
         return {n: self.get_parameter(n).value for n in names}
 
     def _config_from(self, v: dict[str, Any]) -> ControllerConfig:
         """One place for the cross-parameter rules; raises ConfigError with the reason."""
         limits = np.asarray(v["torque_limit_nm"], dtype=float)
         if limits.shape != (3,) or not np.all(np.isfinite(limits)) or np.any(limits < 0):
-            raise ConfigError(f"torque_limit_nm must be 3 finite values >= 0, got {limits.tolist()}")
+            raise ConfigError(
+                f"torque_limit_nm must be 3 finite values >= 0, got {limits.tolist()}"
+            )
         limits = np.where(limits == 0.0, self.safe_limits, limits)
         over = limits > self.safe_limits
         if np.any(over):
             raise ConfigError(
                 f"torque_limit_nm {limits.tolist()} exceeds the robot file's child-safe caps "
-                f"{self.safe_limits.tolist()} at {[self.names[i] for i in np.flatnonzero(over)]}")
+                f"{self.safe_limits.tolist()} at {[self.names[i] for i in np.flatnonzero(over)]}"
+            )
         gains = ImpedanceGains.from_values(v["kp"], v["kd"], v["kp_max"], v["kd_max"])
         return ControllerConfig(
             gains=gains,
@@ -170,14 +237,16 @@ class ImpedanceControllerNode(Node):
             config = self._config_from(values)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        update = self.controller.update_gains(config.gains.kp_nm_per_rad,
-                                              config.gains.kd_nm_s_per_rad)
+        update = self.controller.update_gains(
+            config.gains.kp_nm_per_rad, config.gains.kd_nm_s_per_rad
+        )
         if not update.ok:
             return SetParametersResult(successful=False, reason=update.reason)
         self.controller.update_limits(config.torque_limits)
         self.controller.set_human_gravity_fraction(config.human_gravity_fraction)
-        self.get_logger().info("parameters changed: " + ", ".join(
-            f"{prm.name}={prm.value}" for prm in params))
+        self.get_logger().info(
+            "parameters changed: " + ", ".join(f"{prm.name}={prm.value}" for prm in params)
+        )
         return SetParametersResult(successful=True)
 
     # -- callbacks: validate, store, compute --------------------------------------------
@@ -192,8 +261,7 @@ class ImpedanceControllerNode(Node):
             if reason:
                 self.counts["refused_references"] += 1
                 self.last_refusal = f"reference: {reason}"
-                self.get_logger().warning(f"refused reference: {reason}",
-                                          throttle_duration_sec=1.0)
+                self.get_logger().warning(f"refused reference: {reason}", throttle_duration_sec=1.0)
                 return
             self._ref_stamp_ns = stamp
         if self._pending is not None and stamp >= ros_util.stamp_ns(self._pending[0].header.stamp):
@@ -211,8 +279,11 @@ class ImpedanceControllerNode(Node):
         if len(msg.position) != n or len(msg.velocity) not in (0, n):
             return f"{len(msg.position)} positions / {len(msg.velocity)} velocities for {n} joints"
         q = np.asarray(msg.position, dtype=float)[self._ref_index]
-        qd = (np.asarray(msg.velocity, dtype=float)[self._ref_index] if len(msg.velocity)
-              else np.zeros(n))
+        qd = (
+            np.asarray(msg.velocity, dtype=float)[self._ref_index]
+            if len(msg.velocity)
+            else np.zeros(n)
+        )
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             return "non-finite position or velocity"
         self._ref_q, self._ref_qd = q, qd
@@ -236,10 +307,16 @@ class ImpedanceControllerNode(Node):
         now_s = stamp_ns * NS
         try:
             q, qd = self._state_arrays(msg)
-            ref_fresh = self._ref_stamp_ns is not None and self._ref_q is not None and is_fresh(
-                self._ref_stamp_ns * NS, now_s, self.controller.config.reference_timeout_s)
+            ref_fresh = (
+                self._ref_stamp_ns is not None
+                and self._ref_q is not None
+                and is_fresh(
+                    self._ref_stamp_ns * NS, now_s, self.controller.config.reference_timeout_s
+                )
+            )
             parts = self.controller.compute_with_model(
-                q, qd, self._ref_q, self._ref_qd, self.model, True, ref_fresh, now_s=now_s)
+                q, qd, self._ref_q, self._ref_qd, self.model, True, ref_fresh, now_s=now_s
+            )
         except (ControlError, ValueError) as exc:
             self.counts["refused_states"] += 1
             self.last_refusal = f"state: {exc}"
@@ -256,11 +333,14 @@ class ImpedanceControllerNode(Node):
             self._state_index = index
         n = len(self.names)
         if len(msg.position) != n or len(msg.velocity) != n:
-            raise ControlError(f"{len(msg.position)} positions / {len(msg.velocity)} velocities "
-                               f"for {n} joints")
+            raise ControlError(
+                f"{len(msg.position)} positions / {len(msg.velocity)} velocities for {n} joints"
+            )
         idx = self._state_index
-        return (np.asarray(msg.position, dtype=float)[idx],
-                np.asarray(msg.velocity, dtype=float)[idx])
+        return (
+            np.asarray(msg.position, dtype=float)[idx],
+            np.asarray(msg.velocity, dtype=float)[idx],
+        )
 
     def _publish(self, parts: TorqueParts, state_stamp: Any) -> None:
         msg = self._msg
@@ -295,23 +375,29 @@ class ImpedanceControllerNode(Node):
             self._last_parts = parts
             if not self.lockstep:
                 self._publish(parts, self._last_state_stamp)
-            self.get_logger().warning("joint state stale: PD off, gravity only",
-                                      throttle_duration_sec=2.0)
+            self.get_logger().warning(
+                "joint state stale: PD off, gravity only", throttle_duration_sec=2.0
+            )
 
     def _diagnose(self) -> None:
         parts = self._last_parts
         level, message = ros_util.OK, parts.reason if parts is not None else "no state yet"
-        if parts is not None and parts.status in (ControlStatus.STATE_STALE,
-                                                  ControlStatus.NO_STATE,
-                                                  ControlStatus.SAFE_OUTPUT,
-                                                  ControlStatus.REFERENCE_STALE):
+        if parts is not None and parts.status in (
+            ControlStatus.STATE_STALE,
+            ControlStatus.NO_STATE,
+            ControlStatus.SAFE_OUTPUT,
+            ControlStatus.REFERENCE_STALE,
+        ):
             level = ros_util.WARN
         values: dict[str, object] = dict(self.counts)
         values["last_refusal"] = self.last_refusal
         values["status"] = parts.status.name if parts is not None else "NO_STATE"
         stamp = self._last_state_stamp if self.lockstep and self._last_state_stamp else None
-        self.diag_pub.publish(ros_util.diagnostic(
-            self, "exo_control: impedance_controller", level, message, values, stamp))
+        self.diag_pub.publish(
+            ros_util.diagnostic(
+                self, "exo_control: impedance_controller", level, message, values, stamp
+            )
+        )
 
 
 def main(args: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ each after a timeout, with every exit code reported.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -175,7 +176,7 @@ class ProcessGroup:
             text=True,
             start_new_session=True,
         )
-        assert popen.stdout is not None  # noqa: S101 - set by stdout=PIPE
+        assert popen.stdout is not None
         streamer = _Streamer(spec.name, popen.stdout, self._sink, log_file)
         streamer.start()
         proc = ManagedProcess(spec, popen, streamer, log_file)
@@ -239,10 +240,8 @@ class ProcessGroup:
     @staticmethod
     def _signal(proc: ManagedProcess, sig: signal.Signals) -> None:
         if proc.returncode is None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.kill(proc.popen.pid, sig)
-            except ProcessLookupError:
-                pass
 
     @staticmethod
     def _wait(procs: Sequence[ManagedProcess], timeout_s: float) -> None:

@@ -121,7 +121,7 @@ class BagSet:
             self._add_connection(topic, msgtype)
 
     def _add_connection(self, topic: str, msgtype: str) -> None:
-        assert self._writer is not None  # noqa: S101 - callers check
+        assert self._writer is not None
         self._connections[topic] = self._writer.add_connection(
             topic, msgtype, typestore=self.typestore
         )
@@ -161,7 +161,7 @@ class BagSet:
         if writer is None:
             return None
         writer.close()
-        assert path is not None  # noqa: S101
+        assert path is not None
         self.closed.append(path)
         return path
 

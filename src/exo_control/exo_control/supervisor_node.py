@@ -40,28 +40,47 @@ class TrajectorySupervisorNode(Node):
         super().__init__("trajectory_supervisor")
         d = ros_util.describe
         self.declare_parameter("robot_file", "", d("robot YAML: range of motion", read_only=True))
-        self.declare_parameter("scenarios_dir", "", d("folder of scenario files named in "
-                                                      "/exo/set_mode (default config/scenarios)",
-                                                      read_only=True))
-        self.declare_parameter("blend_max_velocity_deg_s", [30.0, 30.0, 30.0],
-                               d("per-joint velocity limit of mode-change blends", read_only=True))
-        self.declare_parameter("max_step_deg", [35.0, 45.0, 20.0],
-                               d("largest step of a step scenario, per joint", read_only=True))
-        self.declare_parameter("stop_s", 1.0, d("duration of a smooth stop", read_only=True,
-                                                float_range=(0.05, 10.0)))
-        self.declare_parameter("state_period_s", 0.1, d("period of /exo/supervisor_state",
-                                                        read_only=True, float_range=(0.01, 10.0)))
-        self.declare_parameter("fault_on_driver_error", True,
-                               d("enter FAULT on an ERROR diagnostic of the joint driver",
-                                 read_only=True))
+        self.declare_parameter(
+            "scenarios_dir",
+            "",
+            d(
+                "folder of scenario files named in /exo/set_mode (default config/scenarios)",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "blend_max_velocity_deg_s",
+            [30.0, 30.0, 30.0],
+            d("per-joint velocity limit of mode-change blends", read_only=True),
+        )
+        self.declare_parameter(
+            "max_step_deg",
+            [35.0, 45.0, 20.0],
+            d("largest step of a step scenario, per joint", read_only=True),
+        )
+        self.declare_parameter(
+            "stop_s", 1.0, d("duration of a smooth stop", read_only=True, float_range=(0.05, 10.0))
+        )
+        self.declare_parameter(
+            "state_period_s",
+            0.1,
+            d("period of /exo/supervisor_state", read_only=True, float_range=(0.01, 10.0)),
+        )
+        self.declare_parameter(
+            "fault_on_driver_error",
+            True,
+            d("enter FAULT on an ERROR diagnostic of the joint driver", read_only=True),
+        )
         p = self.get_parameter
         robot_file = str(p("robot_file").value)
         if not robot_file:
             raise ConfigError("parameter robot_file is required")
         spec = load_robot(robot_file)
         self.names = [j.name for j in spec.joints]
-        rom = RangeOfMotion(np.array([j.position_min_rad for j in spec.joints]),
-                            np.array([j.position_max_rad for j in spec.joints]))
+        rom = RangeOfMotion(
+            np.array([j.position_min_rad for j in spec.joints]),
+            np.array([j.position_max_rad for j in spec.joints]),
+        )
         config = SupervisorConfig(
             rom=rom,
             blend_max_velocity_rad_s=tuple(np.radians(p("blend_max_velocity_deg_s").value)),
@@ -81,12 +100,13 @@ class TrajectorySupervisorNode(Node):
         self._last_state_pub_ns = -(10**18)
         self.refused_states = 0
 
-        self.ref_pub = self.create_publisher(JointReference, "/exo/joint_reference",
-                                             ros_util.LOOP_QOS)
-        self.state_pub = self.create_publisher(SupervisorStateMsg, "/exo/supervisor_state",
-                                               ros_util.LATCHED_QOS)
-        self.create_subscription(JointState, "/exo/joint_states", self._on_state,
-                                 ros_util.LOOP_QOS)
+        self.ref_pub = self.create_publisher(
+            JointReference, "/exo/joint_reference", ros_util.LOOP_QOS
+        )
+        self.state_pub = self.create_publisher(
+            SupervisorStateMsg, "/exo/supervisor_state", ros_util.LATCHED_QOS
+        )
+        self.create_subscription(JointState, "/exo/joint_states", self._on_state, ros_util.LOOP_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         self.create_service(SetMode, "/exo/set_mode", self._on_set_mode)
         self._ref = JointReference(name=self.names)
@@ -138,22 +158,39 @@ class TrajectorySupervisorNode(Node):
     def _publish_state(self, stamp_ns: int, force: bool = False) -> None:
         snap = self.supervisor.snapshot()
         changed = self._last_snapshot is None or (
-            snap.mode, snap.segment_index, snap.blending, snap.cycle_count, snap.fault_reason,
-            snap.scenario_name) != (
-            self._last_snapshot.mode, self._last_snapshot.segment_index,
-            self._last_snapshot.blending, self._last_snapshot.cycle_count,
-            self._last_snapshot.fault_reason, self._last_snapshot.scenario_name)
+            snap.mode,
+            snap.segment_index,
+            snap.blending,
+            snap.cycle_count,
+            snap.fault_reason,
+            snap.scenario_name,
+        ) != (
+            self._last_snapshot.mode,
+            self._last_snapshot.segment_index,
+            self._last_snapshot.blending,
+            self._last_snapshot.cycle_count,
+            self._last_snapshot.fault_reason,
+            self._last_snapshot.scenario_name,
+        )
         if not (force or changed or stamp_ns - self._last_state_pub_ns >= self.state_period_ns):
             return
         if changed and self._last_snapshot is not None and snap.mode != self._last_snapshot.mode:
-            self.get_logger().info(f"{self._last_snapshot.mode.name} -> {snap.mode.name}"
-                                   + (f": {snap.fault_reason}" if snap.fault_reason else ""))
+            self.get_logger().info(
+                f"{self._last_snapshot.mode.name} -> {snap.mode.name}"
+                + (f": {snap.fault_reason}" if snap.fault_reason else "")
+            )
         self._last_snapshot = snap
         self._last_state_pub_ns = stamp_ns
         msg = SupervisorStateMsg(
-            mode=int(snap.mode), mode_name=snap.mode_name, scenario=snap.scenario_name,
-            segment_index=max(snap.segment_index, 0), time_in_segment=snap.time_in_segment_s,
-            cycle=snap.cycle_count, blending=snap.blending, fault_reason=snap.fault_reason)
+            mode=int(snap.mode),
+            mode_name=snap.mode_name,
+            scenario=snap.scenario_name,
+            segment_index=max(snap.segment_index, 0),
+            time_in_segment=snap.time_in_segment_s,
+            cycle=snap.cycle_count,
+            blending=snap.blending,
+            fault_reason=snap.fault_reason,
+        )
         msg.header.stamp = ros_util.to_stamp(stamp_ns)
         self.state_pub.publish(msg)
 
@@ -174,14 +211,16 @@ class TrajectorySupervisorNode(Node):
         now_s = ros_util.stamp_ns(self._last_stamp) * NS
         try:
             scenario = self._scenario(req.scenario) if req.scenario else None
-            ok, message = self.supervisor.request(mode, scenario, now_s=now_s,
-                                                  q_measured_rad=self._last_q)
+            ok, message = self.supervisor.request(
+                mode, scenario, now_s=now_s, q_measured_rad=self._last_q
+            )
         except (ConfigError, ControlError) as exc:
             ok, message = False, str(exc)
         res.success, res.message = ok, message
         res.current_mode = int(self.supervisor.mode)
         (self.get_logger().info if ok else self.get_logger().warning)(
-            f"set_mode {mode.name}{' ' + req.scenario if req.scenario else ''}: {message}")
+            f"set_mode {mode.name}{' ' + req.scenario if req.scenario else ''}: {message}"
+        )
         self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
         return res
 
@@ -193,18 +232,22 @@ class TrajectorySupervisorNode(Node):
                     path = candidate
                     break
             else:
-                raise ConfigError(f"no scenario '{value}' (a file, or a name in {self.scenarios_dir})")
+                raise ConfigError(
+                    f"no scenario '{value}' (a file, or a name in {self.scenarios_dir})"
+                )
         return load_scenario(path)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         if not self.fault_on_driver_error:
             return
+        if self.supervisor.mode is Mode.FAULT:
+            return
         for status in msg.status:
             if status.level == DiagnosticStatus.ERROR and "joint_driver" in status.name:
-                if self.supervisor.mode is not Mode.FAULT:
-                    self.supervisor.fault(f"{status.name}: {status.message}")
-                    if self._last_stamp is not None:
-                        self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
+                self.supervisor.fault(f"{status.name}: {status.message}")
+                if self._last_stamp is not None:
+                    self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
+                return
 
 
 def main(args: list[str] | None = None) -> int:

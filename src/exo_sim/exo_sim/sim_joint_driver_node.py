@@ -30,14 +30,14 @@ import time
 from typing import Any
 
 import numpy as np
-from exo_control.errors import ConfigError
-from exo_control.leg_model import LegModel, load_robot
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from exo_control import ros_util
+from exo_control.errors import ConfigError
+from exo_control.leg_model import LegModel, load_robot
 from exo_msgs.msg import JointTorqueCommand
 from exo_sim.errors import CommandRejected, SimError
 from exo_sim.plant import (

@@ -218,9 +218,9 @@ def plot_cable_tensions(data: ExoBagData, path: Path) -> Path | None:
     for c, name in enumerate(ct.cable_names):
         tt, yy = envelope(t, ct.tension_n[order, c])
         ax.plot(tt, yy, lw=1.0, label=name)
-    for bound, label in ((ct.tension_min_n[order], "min"), (ct.tension_max_n[order], "max")):
+    for bound, label in ((ct.tension_min_n[order], "bounds"), (ct.tension_max_n[order], None)):
         tt, yy = envelope(t, bound)
-        ax.plot(tt, yy, "k--", lw=0.8, label=f"bound ({label})")
+        ax.plot(tt, yy, "k--", lw=0.8, label=label)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("tension [N]")
     ax.set_title("Cable tensions")

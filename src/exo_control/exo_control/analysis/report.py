@@ -90,7 +90,7 @@ def _deg(value: Any) -> float | None:
 
 
 def _table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines = ["| " + " | ".join(_fmt(h) for h in header) + " |", "|" + "---|" * len(header)]
     lines.extend("| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows)
     lines.append("")
     return lines
