@@ -22,7 +22,7 @@ setup(
         ("share/" + package_name, ["package.xml", "README.md"]),
         *[
             (os.path.join("share", package_name, "config", sub), config_files(sub))
-            for sub in ("robots", "scenarios", "params", "dds")
+            for sub in ("robots", "scenarios", "params", "graphs", "dds")
         ],
     ],
     install_requires=["setuptools"],
@@ -35,6 +35,7 @@ setup(
         "console_scripts": [
             "trajectory_supervisor = exo_control.supervisor_node:main",
             "impedance_controller = exo_control.impedance_node:main",
+            "composed_loop = exo_control.composed_loop:main",
             "bringup = exo_control.bringup:main",
             "bag_recorder = exo_control.bag_recorder:main",
             "analyze = exo_control.analyze:main",

@@ -27,7 +27,7 @@ PARAMS = ROOT / "config" / "params"
 def console_scripts(package: str) -> list[str]:
     """Executables a package's setup.py documents (its console_scripts)."""
     text = (ROOT / "src" / package / "setup.py").read_text()
-    return re.findall(r"'([a-z_]+) = [a-z_.]+:main'", text)
+    return re.findall(r"[\"']([a-z_]+) = [a-z_.]+:main[\"']", text)
 
 
 #: How each node executable is started (parameters it requires) and what it must offer.

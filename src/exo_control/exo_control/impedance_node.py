@@ -81,13 +81,13 @@ class ImpedanceControllerNode(Node):
             "refused_states": 0,
             "refused_references": 0,
             "sync_timeouts": 0,
-            "stale_state_commands": 0,
+            "stale_state_periods": 0,
             "saturated": 0,
         }
         self.last_refusal = ""
 
         self.cmd_pub = self.create_publisher(
-            JointTorqueCommand, "/exo/joint_torque_command", ros_util.LOOP_QOS
+            JointTorqueCommand, "/exo/joint_torque_command", ros_util.LOOP_PUB_QOS
         )
         self.diag_pub = self.create_publisher(ros_util.DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "/exo/joint_states", self._on_state, ros_util.LOOP_QOS)
@@ -367,17 +367,20 @@ class ImpedanceControllerNode(Node):
         if self._last_state_stamp is None:
             return
         if now - self._last_state_wall > self.controller.config.state_timeout_s:
-            # No fresh state: PD off, gravity of the last valid posture (never a jump up);
-            # the PD part ramps in again once states return. In lockstep nothing moves
-            # while the states stop, so only the real-time controller publishes it.
-            parts = self.controller.safe_output(ControlStatus.STATE_STALE)
-            self.counts["stale_state_commands"] += 1
-            self._last_parts = parts
-            if not self.lockstep:
-                self._publish(parts, self._last_state_stamp)
+            self.counts["stale_state_periods"] += 1
             self.get_logger().warning(
                 "joint state stale: PD off, gravity only", throttle_duration_sec=2.0
             )
+            if self.lockstep:
+                # Nothing moves while the states stop, and the next command answers the
+                # next state: leave the controller as it is, so that a stalled machine
+                # does not change the run (lockstep results do not depend on speed).
+                return
+            # Real time: PD off, gravity of the last valid posture (never a jump up); the
+            # PD part ramps in again once states return.
+            parts = self.controller.safe_output(ControlStatus.STATE_STALE)
+            self._last_parts = parts
+            self._publish(parts, self._last_state_stamp)
 
     def _diagnose(self) -> None:
         parts = self._last_parts

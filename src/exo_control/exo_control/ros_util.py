@@ -6,6 +6,8 @@ every decision is taken in the ROS-free cores.
 
 from __future__ import annotations
 
+import gc
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -18,11 +20,18 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from exo_control.errors import ExoControlError
+from exo_control.errors import ConfigError, ExoControlError
 
-#: QoS of the 1 kHz loop topics: reliable, shallow (only the newest sample matters).
+#: QoS of the subscriptions of the 1 kHz loop: reliable, shallow (a controller wants the
+#: newest sample, not a backlog).
 LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
+)
+#: QoS of the publishers of the loop topics: the same, with a deeper history, so that a
+#: reliable reader that falls behind for up to 0.2 s (the bag recorder on a loaded
+#: machine) still receives every sample. Depth does not affect QoS matching.
+LOOP_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE
 )
 #: QoS of state-like topics a late joiner must see (supervisor state): latched.
 LATCHED_QOS = QoSProfile(
@@ -37,6 +46,17 @@ OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 STALE = DiagnosticStatus.STALE
+
+#: Environment variable choosing the executor of `run_node` (bench/loop_timing.py):
+#: `single` (SingleThreadedExecutor, the default) or `events`
+#: (rclpy.experimental.EventsExecutor, driven by spin_once: its spin() busy-loops).
+EXECUTOR_ENV = "EXO_EXECUTOR"
+#: Environment variable: `freeze` runs gc.freeze() once the node is built, so the
+#: cyclic garbage collector stops re-scanning the start-up objects (models, modules);
+#: `off` disables it. Unset: Python's default.
+GC_ENV = "EXO_GC"
+#: Wake-up bound of the EventsExecutor's spin_once loop, s (shutdown latency only).
+EVENTS_SPIN_TIMEOUT_S = 0.1
 
 
 def stamp_ns(stamp: Time) -> int:
@@ -102,14 +122,61 @@ def index_map(names: Sequence[str], expected: Sequence[str]) -> list[int] | str:
     return [list(names).index(n) for n in expected]
 
 
+def executor_from_env(value: str | None = None) -> tuple[str, Callable[[], Any]]:
+    """The executor named by `value` (default: $EXO_EXECUTOR), as (name, factory).
+
+    Raises:
+        ConfigError: On an unknown name.
+    """
+    name = (os.environ.get(EXECUTOR_ENV, "") if value is None else value).strip() or "single"
+    if name == "single":
+        return name, SingleThreadedExecutor
+    if name == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return name, EventsExecutor
+    raise ConfigError(f"{EXECUTOR_ENV}={name!r}: expected 'single' or 'events'")
+
+
+def spin(executor: Any) -> None:
+    """Spin until shutdown; the EventsExecutor through spin_once (its spin() busy-loops
+    without serving callbacks with this rclpy, TOOLCHAIN_NOTES.md)."""
+    if type(executor).__name__ == "EventsExecutor":
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
+    else:
+        executor.spin()
+
+
+def tune_gc_from_env() -> str:
+    """Apply $EXO_GC (`freeze`, `off` or unset) once the nodes are built; return it.
+
+    Raises:
+        ConfigError: On an unknown value.
+    """
+    value = os.environ.get(GC_ENV, "").strip()
+    if value == "freeze":
+        gc.collect()
+        gc.freeze()
+    elif value == "off":
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+    elif value:
+        raise ConfigError(f"{GC_ENV}={value!r}: expected 'freeze', 'off' or unset")
+    return value or "default"
+
+
 def run_node(
     factory: Callable[[], Node],
     args: list[str] | None = None,
-    executor_factory: Callable[[], Any] = SingleThreadedExecutor,
+    executor_factory: Callable[[], Any] | None = None,
     config_errors: tuple[type[Exception], ...] = (ExoControlError,),
 ) -> int:
     """The standard `main()`: init, build the node, spin, shut down cleanly.
 
+    The executor is `executor_factory` if given, else the one $EXO_EXECUTOR names
+    (SingleThreadedExecutor when unset); $EXO_GC tunes the garbage collector.
     A configuration error raised while building the node is printed in one line and
     gives exit code 2; Ctrl-C or an external shutdown gives 0.
     """
@@ -117,10 +184,13 @@ def run_node(
     node: Node | None = None
     code = 0
     try:
+        if executor_factory is None:
+            _, executor_factory = executor_from_env()
         node = factory()
         executor = executor_factory()
         executor.add_node(node)
-        executor.spin()
+        tune_gc_from_env()
+        spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except config_errors as exc:

@@ -101,7 +101,7 @@ class TrajectorySupervisorNode(Node):
         self.refused_states = 0
 
         self.ref_pub = self.create_publisher(
-            JointReference, "/exo/joint_reference", ros_util.LOOP_QOS
+            JointReference, "/exo/joint_reference", ros_util.LOOP_PUB_QOS
         )
         self.state_pub = self.create_publisher(
             SupervisorStateMsg, "/exo/supervisor_state", ros_util.LATCHED_QOS
@@ -109,6 +109,8 @@ class TrajectorySupervisorNode(Node):
         self.create_subscription(JointState, "/exo/joint_states", self._on_state, ros_util.LOOP_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         self.create_service(SetMode, "/exo/set_mode", self._on_set_mode)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self._diagnose)
         self._ref = JointReference(name=self.names)
         self._empty_ref = JointReference()
         self.get_logger().info(f"{spec.name}: IDLE; scenarios from {self.scenarios_dir}")
@@ -236,6 +238,28 @@ class TrajectorySupervisorNode(Node):
                     f"no scenario '{value}' (a file, or a name in {self.scenarios_dir})"
                 )
         return load_scenario(path)
+
+    def _diagnose(self) -> None:
+        snap = self.supervisor.snapshot()
+        level = (
+            ros_util.ERROR
+            if snap.mode is Mode.FAULT
+            else (ros_util.WARN if self.refused_states else ros_util.OK)
+        )
+        message = snap.fault_reason if snap.mode is Mode.FAULT else snap.mode_name
+        values = {
+            "mode": snap.mode_name,
+            "scenario": snap.scenario_name,
+            "segment_index": snap.segment_index,
+            "cycle": snap.cycle_count,
+            "blending": snap.blending,
+            "refused_states": self.refused_states,
+        }
+        self.diag_pub.publish(
+            ros_util.diagnostic(
+                self, "exo_control: trajectory_supervisor", level, message, values, self._last_stamp
+            )
+        )
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         if not self.fault_on_driver_error:
