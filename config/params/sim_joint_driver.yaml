@@ -10,4 +10,5 @@ sim_joint_driver:
     deadline_s: 0.001              # realtime: a command must answer its state within this
     max_consecutive_misses: 5      # realtime: safety fault after this many misses in a row
     max_miss_ratio: 0.01           # realtime: WARN above this share of misses (1000 periods)
+    arm_after_periods: 200         # realtime: deadlines watched once 200 periods answered in a row
     diagnostics_period_s: 1.0

@@ -1,0 +1,102 @@
+"""Safety behaviour of the real-time loop: a loop that stops meeting its deadline is a fault.
+
+The driver runs on the wall clock; once the controller has answered, killing it leaves the
+states unanswered, which the driver must report as a latched safety fault (ERROR
+diagnostic, zero torque), and the supervisor must enter FAULT and stop streaming.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from exo_control.process_group import wait_until
+
+from .test_nodes import NODES
+
+pytestmark = pytest.mark.integration
+
+
+def realtime(key: tuple[str, str], **extra: str) -> Any:
+    spec = NODES[key]
+    params = {**spec.parameters, "control_mode": "realtime", **extra}
+    return spec.__class__(**{**spec.__dict__, "parameters": params})
+
+
+#: A relaxed real-time loop (200 Hz, 5 ms deadline): this test checks the fault, not the
+#: speed of a loaded test machine (bench/loop_timing.py measures that).
+RELAXED = {
+    "control_period_s": "0.005",
+    "deadline_s": "0.005",
+    "arm_after_periods": "20",
+    "max_consecutive_misses": "40",
+}
+
+
+def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from sensor_msgs.msg import JointState
+
+    from exo_control import ros_util
+
+    node = probe.node
+    diags: list[Any] = []
+    states: list[Any] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+    node.create_subscription(JointState, "/exo/joint_states", states.append, ros_util.LOOP_QOS)
+    driver = realtime(("exo_sim", "sim_joint_driver"), **RELAXED)
+    controller = realtime(("exo_control", "impedance_controller"))
+    supervisor = NODES[("exo_control", "trajectory_supervisor")]
+    for spec in (driver, supervisor, controller):
+        group.start(spec)
+    for spec in (driver, supervisor, controller):
+        wait_until(
+            lambda s=spec: not probe.missing(s),
+            60.0,
+            f"{spec.name} up",
+            probe.spin,
+            group.check_alive,
+        )
+    probe.set_mode(1)  # HOLD: references stream, the loop closes
+
+    def driver_status() -> Any:
+        for array in reversed(diags):
+            for status in array.status:
+                if "sim_joint_driver" in status.name:
+                    return status
+        return None
+
+    def torque_flowing() -> bool:
+        return bool(states) and any(abs(e) > 0.01 for e in states[-1].effort)
+
+    wait_until(
+        torque_flowing,
+        30.0,
+        "gravity-compensating torque at the joints",
+        probe.spin,
+        group.check_alive,
+    )
+    group.kill("impedance_controller")
+
+    def faulted() -> bool:
+        status = driver_status()
+        return status is not None and status.level == DiagnosticStatus.ERROR
+
+    wait_until(faulted, 15.0, "the driver's safety fault", probe.spin, group.check_alive)
+    assert "deadline" in driver_status().message
+    wait_until(
+        lambda: bool(states) and all(e == 0.0 for e in states[-1].effort),
+        5.0,
+        "zero torque at the joints",
+        probe.spin,
+        group.check_alive,
+    )
+    wait_until(
+        lambda: probe.last_state is not None and probe.last_state.mode == 4,
+        10.0,
+        "the supervisor in FAULT",
+        probe.spin,
+        group.check_alive,
+    )
+    assert "sim_joint_driver" in probe.last_state.fault_reason
