@@ -21,6 +21,7 @@ from rosbags.typesys.store import Typestore
 from exo_control.analysis import bag_reader
 from exo_control.analysis.bag_reader import exo_typestore, read_topics
 from exo_control.analyze import main
+from exo_control.errors import AnalysisError
 
 ROOT = Path(__file__).resolve().parents[2]
 MSG_DIR = ROOT / "src" / "exo_msgs" / "msg"
@@ -112,7 +113,10 @@ def write_bag(
     js_t, ref_t = t_["sensor_msgs/msg/JointState"], t_["exo_msgs/msg/JointReference"]
     cmd_t, sup_t = t_["exo_msgs/msg/JointTorqueCommand"], t_["exo_msgs/msg/SupervisorState"]
     gait_t, cab_t = t_["exo_msgs/msg/GaitPhase"], t_["exo_msgs/msg/CableTensions"]
-    diag_t, stat_t = t_["diagnostic_msgs/msg/DiagnosticArray"], t_["diagnostic_msgs/msg/DiagnosticStatus"]
+    diag_t, stat_t = (
+        t_["diagnostic_msgs/msg/DiagnosticArray"],
+        t_["diagnostic_msgs/msg/DiagnosticStatus"],
+    )
     out: list[tuple[str, int, Any, str]] = []  # topic, receive ns, message, type
     for i in range(N_STATES):
         stamp = T0_NS + i * DT_NS
@@ -163,8 +167,13 @@ def write_bag(
 
 
 def _optional_topics(
-    store: Typestore, out: list[tuple[str, int, Any, str]], sup_t: Any, gait_t: Any,
-    cab_t: Any, diag_t: Any, stat_t: Any,
+    store: Typestore,
+    out: list[tuple[str, int, Any, str]],
+    sup_t: Any,
+    gait_t: Any,
+    cab_t: Any,
+    diag_t: Any,
+    stat_t: Any,
 ) -> None:
     # Supervisor: 10 Hz plus each change.
     changes = {0: (2, 0, ""), 3000: (2, 1, ""), 6000: (4, 1, "joint limit"), 6500: (0, 0, "")}
@@ -173,9 +182,15 @@ def _optional_topics(
         key = max(k for k in changes if k <= ms)
         mode, seg, reason = changes[key]
         msg = sup_t(
-            header=_header(store, T0_NS + ms * DT_NS), mode=mode, mode_name=names[mode],
-            scenario="paper_steps" if mode == 2 else "", segment_index=seg,
-            time_in_segment=0.0, cycle=0, blending=False, fault_reason=reason,
+            header=_header(store, T0_NS + ms * DT_NS),
+            mode=mode,
+            mode_name=names[mode],
+            scenario="paper_steps" if mode == 2 else "",
+            segment_index=seg,
+            time_in_segment=0.0,
+            cycle=0,
+            blending=False,
+            fault_reason=reason,
         )
         out.append(("/exo/supervisor_state", T0_NS + ms * DT_NS + 50_000, msg, sup_t.__msgtype__))
     # Gait phases at 100 Hz: left stride 1.0 s (stance 0.6 s), right 1.0 s (stance 0.5 s).
@@ -186,8 +201,12 @@ def _optional_topics(
             rel = (ms - first_hs) % 1000
             phase = 1 + int(np.searchsorted(bounds, rel, side="right") - 1)
             msg = gait_t(
-                header=_header(store, T0_NS + ms * DT_NS), side=side, phase=phase, event=0,
-                total_force=100.0 if phase < 4 else 0.0, confidence=1.0,
+                header=_header(store, T0_NS + ms * DT_NS),
+                side=side,
+                phase=phase,
+                event=0,
+                total_force=100.0 if phase < 4 else 0.0,
+                confidence=1.0,
             )
             out.append(("/exo/gait_phase", T0_NS + ms * DT_NS + 30_000, msg, gait_t.__msgtype__))
     # Cable tensions at 100 Hz; knee_posterior below its 7 N bound for 10 samples.
@@ -199,18 +218,31 @@ def _optional_topics(
         if bad:
             tension[3] = 5.0
         msg = cab_t(
-            header=_header(store, T0_NS + ms * DT_NS), cable_name=cables, tension=tension,
-            tension_min=7.0, tension_max=100.0, joint_name=["hip", "knee"],
+            header=_header(store, T0_NS + ms * DT_NS),
+            cable_name=cables,
+            tension=tension,
+            tension_min=7.0,
+            tension_max=100.0,
+            joint_name=["hip", "knee"],
             torque_desired=np.array([1.0, 2.0]),
             torque_achieved=np.array([1.0, 2.0 - (0.5 if bad else 0.01)]),
-            residual_norm=0.5 if bad else 0.01, feasible=not bad,
+            residual_norm=0.5 if bad else 0.01,
+            feasible=not bad,
         )
         out.append(("/exo/cable_tensions", T0_NS + ms * DT_NS + 70_000, msg, cab_t.__msgtype__))
     # Diagnostics at 1 Hz: WARN at 2 and 3 s, ERROR at 6 s.
     for s in range(8):
-        level, text = (1, "late command") if s in (2, 3) else (2, "fault: joint limit") if s == 6 else (0, "ok")
+        level, text = (
+            (1, "late command")
+            if s in (2, 3)
+            else (2, "fault: joint limit")
+            if s == 6
+            else (0, "ok")
+        )
         status = [
-            stat_t(level=level, name="impedance_controller", message=text, hardware_id="", values=[]),
+            stat_t(
+                level=level, name="impedance_controller", message=text, hardware_id="", values=[]
+            ),
             stat_t(level=0, name="sim_joint_driver", message="ok", hardware_id="", values=[]),
         ]
         msg = diag_t(header=_header(store, T0_NS + s * 1_000_000_000), status=status)
@@ -232,7 +264,9 @@ def test_cli_on_step_test_bag(tmp_path: Path, store: Typestore, storage: Storage
     assert m["bag"]["storage"] == ("mcap" if storage == StoragePlugin.MCAP else "sqlite3")
     assert m["bag"]["joint_states_samples"] == N_STATES
     assert m["bag"]["joint_names"] == list(JOINTS)
-    assert m["skipped"] == {"footplates": "topic /exo/footplate/left absent; topic /exo/footplate/right absent"}
+    assert m["skipped"] == {
+        "footplates": "topic /exo/footplate/left absent; topic /exo/footplate/right absent"
+    }
 
     # Tracking: RMS and max of q_ref - q over the samples that have a reference.
     err = (exp.q_ref - exp.q)[exp.valid]
@@ -277,6 +311,7 @@ def test_cli_on_step_test_bag(tmp_path: Path, store: Typestore, storage: Storage
     assert lt["latency_p50_ms"] == pytest.approx(COMMAND_LATENCY_NS * 1e-6)
     assert lt["latency_max_ms"] == pytest.approx(2.0 + COMMAND_LATENCY_NS * 1e-6)
     assert lt["late_commands"] == len(LATE)
+    assert lt["real_time_factor"] == pytest.approx(1.0, rel=1e-3)
     assert lt["unanswered_states"] == 0
     assert lt["joint_states_stamp_period"]["mean_ms"] == pytest.approx(1.0)
     assert lt["joint_states_stamp_period"]["missed_periods"] == 0
@@ -321,12 +356,21 @@ def test_cli_on_step_test_bag(tmp_path: Path, store: Typestore, storage: Storage
     ic = d["by_name"]["impedance_controller"]
     assert ic["max_level"] == "ERROR" and ic["first_warn_s"] == pytest.approx(2.0)
     assert [(e["level"], e["t_s"]) for e in d["events"]] == [
-        ("WARN", 2.0), ("OK", 4.0), ("ERROR", 6.0), ("OK", 7.0)
+        ("WARN", 2.0),
+        ("OK", 4.0),
+        ("ERROR", 6.0),
+        ("OK", 7.0),
     ]
 
     outdir = tmp_path / "report"
-    for png in ("joint_tracking", "tracking_error", "control_signals", "cable_tensions",
-                "gait_phase", "loop_timing"):
+    for png in (
+        "joint_tracking",
+        "tracking_error",
+        "control_signals",
+        "cable_tensions",
+        "gait_phase",
+        "loop_timing",
+    ):
         assert (outdir / f"{png}.png").stat().st_size > 1000
         assert f"({png}.png)" in (outdir / "report.md").read_text()
 
@@ -385,7 +429,9 @@ def test_topics_selection_and_no_plots(tmp_path: Path, store: Typestore) -> None
     assert m["plots"] == {}
 
 
-def test_summary_and_progress(tmp_path: Path, store: Typestore, capsys: pytest.CaptureFixture[str]) -> None:
+def test_summary_and_progress(
+    tmp_path: Path, store: Typestore, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = tmp_path / "sum"
     write_bag(bag, StoragePlugin.MCAP, store, optional=False)
     assert main([str(bag), "-o", str(tmp_path / "out"), "--no-plots"]) == 0
@@ -393,11 +439,21 @@ def test_summary_and_progress(tmp_path: Path, store: Typestore, capsys: pytest.C
     assert "tracking RMS [deg]: hip" in out and "report:" in out
 
 
-def _js_raw(store: Typestore, stamp_ns: int, names: list[str], pos: list[float],
-            effort: list[float], frame: str = "", little: bool = True) -> bytes:
+def _js_raw(
+    store: Typestore,
+    stamp_ns: int,
+    names: list[str],
+    pos: list[float],
+    effort: list[float],
+    frame: str = "",
+    little: bool = True,
+) -> bytes:
     msg = store.types["sensor_msgs/msg/JointState"](
-        header=_header(store, stamp_ns, frame), name=names, position=np.array(pos),
-        velocity=np.array(pos) * 2, effort=np.array(effort),
+        header=_header(store, stamp_ns, frame),
+        name=names,
+        position=np.array(pos),
+        velocity=np.array(pos) * 2,
+        effort=np.array(effort),
     )
     return bytes(store.serialize_cdr(msg, "sensor_msgs/msg/JointState", little_endian=little))
 
@@ -411,11 +467,22 @@ def test_bulk_decode_matches_rosbags_with_mixed_layouts(tmp_path: Path, store: T
         names = ["knee", "hip", "ankle"] if kind == 3 else ["hip", "knee", "ankle"]
         effort = [] if kind == 4 else list(rng.normal(size=3))
         frame = f"f{i}" if kind == 5 else ""
-        raws.append(_js_raw(store, T0_NS + i * DT_NS, names, list(rng.normal(size=3)), effort,
-                            frame, little=kind != 6))
+        raws.append(
+            _js_raw(
+                store,
+                T0_NS + i * DT_NS,
+                names,
+                list(rng.normal(size=3)),
+                effort,
+                frame,
+                little=kind != 6,
+            )
+        )
     bag = tmp_path / "mixed"
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conn = writer.add_connection("/exo/joint_states", "sensor_msgs/msg/JointState", typestore=store)
+        conn = writer.add_connection(
+            "/exo/joint_states", "sensor_msgs/msg/JointState", typestore=store
+        )
         for i, raw in enumerate(raws):
             writer.write(conn, T0_NS + i * DT_NS, raw)
     contents = read_topics(bag, {"/exo/joint_states": "sensor_msgs/msg/JointState"}, store=store)
@@ -440,7 +507,9 @@ def test_corrupt_messages_are_dropped_and_counted(tmp_path: Path, store: Typesto
     good = _js_raw(store, T0_NS, ["hip", "knee", "ankle"], [0.1, 0.2, 0.3], [0.0, 0.0, 0.0])
     bag = tmp_path / "corrupt"
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conn = writer.add_connection("/exo/joint_states", "sensor_msgs/msg/JointState", typestore=store)
+        conn = writer.add_connection(
+            "/exo/joint_states", "sensor_msgs/msg/JointState", typestore=store
+        )
         writer.write(conn, 1, good)
         writer.write(conn, 2, good[:40])  # truncated
         writer.write(conn, 3, good)
@@ -455,7 +524,7 @@ def test_typestore_from_source_tree_and_errors(tmp_path: Path) -> None:
     assert MSG_DIR in dirs
     ts = exo_typestore()
     assert "exo_msgs/msg/JointTorqueCommand" in ts.fielddefs
-    with pytest.raises(bag_reader.AnalysisError, match="no exo_msgs .msg files"):
+    with pytest.raises(AnalysisError, match=r"no exo_msgs \.msg files"):
         exo_typestore([tmp_path])
 
 
@@ -477,3 +546,59 @@ def test_bag_definitions_used_when_msg_files_missing(tmp_path: Path, store: Type
     data = bag_reader.load_exo_bag(bag, store=plain)
     assert data.joint_reference is not None and data.torque_command is not None
     assert data.torque_command.status_names[2] == "REFERENCE_MISSING"
+
+
+def test_general_reader_when_chunk_path_fails(
+    tmp_path: Path, store: Typestore, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A chunk the fast path cannot parse sends the whole bag through rosbags' iterator."""
+    bag = tmp_path / "fallback"
+    write_bag(bag, StoragePlugin.MCAP, store, optional=False)
+    topics = {"/exo/joint_states": "sensor_msgs/msg/JointState"}
+    fast = read_topics(bag, topics, store=store).tables["/exo/joint_states"]
+    real = bag_reader._mcap_chunk_messages
+
+    def failing(*args: Any, **kwargs: Any) -> Any:
+        gen = real(*args, **kwargs)
+        yield next(gen)  # some rows already handed over, then a bad chunk
+        raise bag_reader._FastPathError
+
+    monkeypatch.setattr(bag_reader, "_mcap_chunk_messages", failing)
+    slow = read_topics(bag, topics, store=store).tables["/exo/joint_states"]
+    assert slow.count == fast.count == N_STATES
+    np.testing.assert_array_equal(slow.receive_ns, fast.receive_ns)
+    np.testing.assert_array_equal(slow.numeric["position"], fast.numeric["position"])
+
+
+class _Stream:
+    def __init__(self, tty: bool) -> None:
+        self.text = ""
+        self.tty = tty
+
+    def write(self, text: str) -> int:
+        self.text += text
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return self.tty
+
+
+def test_progress_bar_on_terminal_and_pipe() -> None:
+    from exo_control.analyze import ProgressBar
+
+    pipe = _Stream(tty=False)
+    bar = ProgressBar(pipe, min_total=10)  # type: ignore[arg-type]
+    for done in range(0, 101):
+        bar(done, 100)
+    assert pipe.text.count("\n") == 5  # 0, 25, 50, 75, 100 %
+    tty = _Stream(tty=True)
+    bar = ProgressBar(tty, min_total=10)  # type: ignore[arg-type]
+    bar(100, 100)
+    bar.close()
+    assert tty.text.startswith("\rreading [") and "100.0%" in tty.text and tty.text.endswith("\n")
+    quiet = _Stream(tty=True)
+    ProgressBar(quiet, min_total=1000)(5, 100)  # type: ignore[arg-type]
+    assert quiet.text == ""

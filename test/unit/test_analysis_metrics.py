@@ -60,9 +60,9 @@ def test_settling_time_edge_cases() -> None:
     assert m.settling_time_s(t, q, 1.0, 0.01) == pytest.approx(0.5)
 
 
-def _steps(t: np.ndarray, edges_s: list[float], targets: list[float], tau: float) -> tuple[
-    np.ndarray, np.ndarray
-]:
+def _steps(
+    t: np.ndarray, edges_s: list[float], targets: list[float], tau: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Piecewise-constant reference and a first-order response to it."""
     ref = np.zeros(t.size)
     q = np.zeros(t.size)
@@ -104,7 +104,12 @@ def test_overshoot_of_underdamped_step() -> None:
         np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t)
     )
     out = m.segment_metrics(
-        t, np.ones((t.size, 1)), q[:, None], [m.Segment(0, t.size, "s")], ("hip",), m.MetricsConfig()
+        t,
+        np.ones((t.size, 1)),
+        q[:, None],
+        [m.Segment(0, t.size, "s")],
+        ("hip",),
+        m.MetricsConfig(),
     )
     expected = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     assert out[0].joints["hip"].overshoot_pct == pytest.approx(expected, rel=1e-3)
@@ -209,9 +214,9 @@ def test_torque_metrics_and_saturation_events() -> None:
     assert out.saturated_time_s == pytest.approx(0.015)
 
 
-def _phases(first_hs_ms: int, lengths_ms: tuple[int, int, int, int], total_ms: int) -> tuple[
-    np.ndarray, np.ndarray
-]:
+def _phases(
+    first_hs_ms: int, lengths_ms: tuple[int, int, int, int], total_ms: int
+) -> tuple[np.ndarray, np.ndarray]:
     bounds = np.cumsum((0, *lengths_ms))
     ms = np.arange(0, total_ms, 10)
     rel = (ms - first_hs_ms) % bounds[-1]
@@ -271,7 +276,7 @@ def test_phase_runs_first_and_last_are_incomplete() -> None:
 
 def test_cable_bounds_and_residual() -> None:
     n = 200
-    t = np.arange(n) * 0.01
+    t = np.arange(n, dtype=np.float64) * 0.01
     f = np.full((n, 2), 50.0)
     f[20:25, 0] = 6.0
     f[100:102, 1] = 101.0
@@ -280,8 +285,16 @@ def test_cable_bounds_and_residual() -> None:
     res = np.full(n, 0.01)
     res[20:25] = 0.4
     out, events = m.cable_metrics(
-        t, f, np.full(n, 7.0), np.full(n, 100.0), res, feasible, ("a", "b"),
-        np.ones((n, 1)), np.ones((n, 1)) * 0.9, ("hip",),
+        t,
+        f,
+        np.full(n, 7.0),
+        np.full(n, 100.0),
+        res,
+        feasible,
+        ("a", "b"),
+        np.ones((n, 1)),
+        np.ones((n, 1)) * 0.9,
+        ("hip",),
     )
     assert out.cables["a"].below_min_samples == 5 and out.cables["a"].min_margin_n == -1.0
     assert out.cables["b"].above_max_samples == 2 and out.cables["b"].violation_events == 1
@@ -321,7 +334,10 @@ def test_diagnostic_levels_and_events() -> None:
     assert out.by_name["ctl"].max_level == "ERROR"
     assert out.by_name["ctl"].first_error_s == 3.0
     assert [(e.t_s, e.name, e.level) for e in out.events] == [
-        (1.0, "ctl", "WARN"), (3.0, "ctl", "ERROR"), (4.0, "ctl", "OK"), (4.0, "drv", "STALE")
+        (1.0, "ctl", "WARN"),
+        (3.0, "ctl", "ERROR"),
+        (4.0, "ctl", "OK"),
+        (4.0, "drv", "STALE"),
     ]
     assert dropped == 0
 
@@ -335,7 +351,7 @@ def test_align_zoh_holds_and_ages() -> None:
 
 
 def test_envelope_keeps_extremes_and_order() -> None:
-    t = np.arange(100_000) * 1e-3
+    t = np.arange(100_000, dtype=np.float64) * 1e-3
     y = np.sin(t)
     y[54_321] = 5.0
     te, ye = envelope(t, y, max_points=1000)

@@ -138,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--output-dir",
         type=Path,
         default=None,
+        metavar="OUTDIR",
         help="report directory (default: <bag>_analysis next to the bag)",
     )
     parser.add_argument(

@@ -14,13 +14,17 @@ analysis_throughput.py):
   get their own layout. Types that have no layout (``/diagnostics``) are deserialized per
   message with rosbags' ``deserialize_cdr``.
 * Arrival order is restored per topic with a stable sort on the receive timestamp, so
-  an MCAP file is read with the storage's sequential scan instead of the time-ordered
-  merge of all its chunks (about 3x fewer Python operations per message).
+  an indexed MCAP file is read chunk by chunk, in file order: each chunk is located and
+  decompressed as rosbags' reader does it, its records are walked with one ``struct``
+  call each and the message data are cut out with numpy, never becoming Python objects.
+  Any other storage (sqlite3, per-message compression, an unindexed or odd MCAP file)
+  goes through rosbags' message iterators.
 """
 
 from __future__ import annotations
 
 import os
+import struct
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +36,7 @@ from numpy.typing import NDArray
 from rosbags.interfaces import Connection, Nodetype
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.rosbag2.reader import DirectoryReader
-from rosbags.rosbag2.storage_mcap import McapReader
+from rosbags.rosbag2.storage_mcap import McapReader, decompress
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -282,9 +286,11 @@ class MessageLayout(NamedTuple):
         ok = np.ones(rows.shape[0], dtype=np.bool_)
         pos = 0
         for start, stop in self.fixed_runs:
-            ref = self.fixed_bytes[pos : pos + stop - start]
-            pos += stop - start
-            ok &= np.all(rows[:, start:stop] == ref, axis=1)
+            width = stop - start
+            # Compare each run as one opaque value: several times faster than byte-wise.
+            ref = self.fixed_bytes[pos : pos + width].view(f"V{width}")[0]
+            pos += width
+            ok &= np.ascontiguousarray(rows[:, start:stop]).view(f"V{width}")[:, 0] == ref
         return ok
 
 
@@ -536,9 +542,20 @@ class TopicTable:
 
 
 class _Piece(NamedTuple):
+    """Messages of one layout: their row numbers in the topic and their columns."""
+
     rows: NDArray[np.intp]
     numeric: dict[str, NDArray[Any]]
     strings: dict[str, str | tuple[str, ...]]
+
+    @property
+    def where(self) -> NDArray[np.intp] | slice:
+        """The rows as a slice when they are consecutive (cheaper to assign to)."""
+        rows = self.rows
+        span = int(rows[-1]) - int(rows[0]) + 1 if rows.size else -1
+        if span == rows.size and (rows.size < 3 or bool(np.all(np.diff(rows) == 1))):
+            return slice(int(rows[0]), int(rows[-1]) + 1)
+        return rows
 
 
 class _Accumulator:
@@ -556,8 +573,39 @@ class _Accumulator:
         self.layouts: list[MessageLayout] = []
         self.messages: list[object] = []
         self.kept: list[NDArray[np.intp]] = []
+        self.blocks: list[tuple[NDArray[np.uint8], NDArray[np.int64]]] = []
+        self.block_rows = 0
         self.offset = 0
         self.dropped = 0
+
+    def add_block(self, rows: NDArray[np.uint8], receive_ns: NDArray[np.int64]) -> None:
+        """Take messages of one length as rows of an array (n, length)."""
+        self.blocks.append((rows, receive_ns))
+        self.block_rows += rows.shape[0]
+        if self.block_rows >= CHUNK_MESSAGES:
+            self.flush_blocks()
+
+    def flush_blocks(self) -> None:
+        """Decode the gathered row blocks, grouped by message length."""
+        blocks, self.blocks = self.blocks, []
+        self.block_rows = 0
+        if not blocks:
+            return
+        self.receive.append(np.concatenate([r for _, r in blocks]))
+        count = sum(b.shape[0] for b, _ in blocks)
+        if not self.flat:
+            self._decode_objects([row.tobytes() for b, _ in blocks for row in b])
+            self.offset += count
+            return
+        starts = np.cumsum([0] + [b.shape[0] for b, _ in blocks])
+        for size in sorted({b.shape[1] for b, _ in blocks}):
+            sel = [k for k, (b, _) in enumerate(blocks) if b.shape[1] == size]
+            rows = (
+                blocks[sel[0]][0] if len(sel) == 1 else np.concatenate([blocks[k][0] for k in sel])
+            )
+            idx = np.concatenate([np.arange(starts[k], starts[k + 1], dtype=np.intp) for k in sel])
+            self._decode_rows(rows, idx)
+        self.offset += count
 
     def flush(self) -> None:
         """Decode the gathered messages and release their bytes."""
@@ -657,6 +705,7 @@ class _Accumulator:
     def table(self) -> TopicTable:
         """Assemble the decoded chunks into one `TopicTable`, sorted by receive time."""
         self.flush()
+        self.flush_blocks()
         total = self.offset
         receive = np.concatenate(self.receive) if self.receive else np.empty(0, dtype=np.int64)
         if not self.flat:
@@ -694,9 +743,11 @@ class _Accumulator:
 def _assemble(
     pieces: Sequence[_Piece], total: int
 ) -> tuple[dict[str, NDArray[Any]], dict[str, StringColumn], NDArray[np.bool_]]:
+    index = [p.where for p in pieces]
     covered = np.zeros(total, dtype=np.bool_)
-    for piece in pieces:
-        covered[piece.rows] = True
+    for ix in index:
+        covered[ix] = True
+    n_covered = int(np.count_nonzero(covered))
     paths: dict[str, None] = {}
     spaths: dict[str, None] = {}
     for piece in pieces:
@@ -704,32 +755,33 @@ def _assemble(
         spaths.update(dict.fromkeys(piece.strings))
     numeric: dict[str, NDArray[Any]] = {}
     for path in paths:
-        parts = [(p.rows, p.numeric[path]) for p in pieces if path in p.numeric]
+        parts = [
+            (ix, p.numeric[path]) for ix, p in zip(index, pieces, strict=True) if path in p.numeric
+        ]
         shapes = {a.shape[1:] for _, a in parts}
         dtypes = {a.dtype for _, a in parts}
-        complete = sum(r.size for r, _ in parts) == int(covered.sum())
-        whole = len(parts) == 1 and parts[0][0].size == total
-        if whole and complete and np.array_equal(parts[0][0], np.arange(total)):
+        complete = sum(a.shape[0] for _, a in parts) == n_covered
+        first = parts[0][0]
+        if len(parts) == 1 and isinstance(first, slice) and first == slice(0, total) and complete:
             out: NDArray[Any] = parts[0][1]
         elif len(shapes) == 1 and len(dtypes) == 1 and complete:
             out = np.empty((total, *shapes.pop()), dtype=dtypes.pop())
-            for rows, arr in parts:
-                out[rows] = arr
+            for ix, arr in parts:
+                out[ix] = arr
         else:
             width = max((s[0] if s else 1) for s in shapes)
             out = np.full((total, width), np.nan, dtype=np.float64)
-            for rows, arr in parts:
+            for ix, arr in parts:
                 flat = arr.reshape(arr.shape[0], -1).astype(np.float64)
-                out[rows, : flat.shape[1]] = flat
+                out[ix, : flat.shape[1]] = flat
         numeric[path] = out
     strings: dict[str, StringColumn] = {}
     for path in spaths:
         values: dict[str | tuple[str, ...], int] = {}
         codes = np.full(total, -1, dtype=np.int32)
-        for piece in pieces:
-            value = piece.strings.get(path, "")
-            code = values.setdefault(value, len(values))
-            codes[piece.rows] = code
+        for ix, piece in zip(index, pieces, strict=True):
+            code = values.setdefault(piece.strings.get(path, ""), len(values))
+            codes[ix] = code
         if np.any(codes[covered] < 0):
             code = values.setdefault("", len(values))
             codes[codes < 0] = code
@@ -768,6 +820,111 @@ def _storage_name(reader: Reader) -> str:
         kinds = {type(s).__name__ for s in storage.storages}
         return "mcap" if kinds == {"McapReader"} else "sqlite3" if kinds else "unknown"
     return "mcap" if isinstance(storage, McapReader) else "sqlite3"
+
+
+class _FastPathError(Exception):
+    """An MCAP chunk did not parse as expected: read the bag the general way instead."""
+
+
+_RECORD_LENGTH: Final = struct.Struct("<xQ")
+_MESSAGE_OP: Final = 0x05
+#: Message record: opcode u8, length u64, channel u16, sequence u32, log time u64,
+#: publish time u64, then the data.
+_MESSAGE_HEADER: Final = 1 + 8 + 2 + 4 + 8 + 8
+
+
+def _gather(arr: NDArray[np.uint8], offsets: NDArray[np.int64], width: int) -> NDArray[np.uint8]:
+    """Rows of `width` bytes starting at `offsets` (copied, without an index per byte)."""
+    if width == 0:
+        return np.empty((offsets.shape[0], 0), dtype=np.uint8)
+    windows = np.lib.stride_tricks.sliding_window_view(arr, width)
+    rows: NDArray[np.uint8] = windows[offsets]
+    return rows
+
+
+def _mcap_chunk_messages(
+    mcap: McapReader,
+    channel_ids: Sequence[int],
+) -> Iterator[tuple[int, NDArray[np.uint8], NDArray[np.int64]]]:
+    """Yield (channel id, rows (n, length), log times) per chunk and message length.
+
+    Reads the chunks of an indexed MCAP file the way rosbags' own reader does (offsets
+    of its chunk index, its ``decompress`` with the CRC check), then walks the records of
+    each chunk with one `struct` call per record and cuts the message data out with numpy:
+    no Python object per message.
+
+    Raises:
+        _FastPathError: A chunk is malformed, or the file has no chunk index.
+    """
+    if not mcap.chunks or mcap.bio is None:
+        raise _FastPathError
+    wanted = set(channel_ids)
+    bio = mcap.bio
+    unpack = _RECORD_LENGTH.unpack_from
+    for chunk in mcap.chunks:
+        if chunk.channel_count and not any(chunk.channel_count.get(c, 0) for c in wanted):
+            continue
+        bio.seek(chunk.chunk_start_offset + 9 + 24)
+        crc = int.from_bytes(bio.read(4), "little")
+        bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
+        data = decompress(
+            bio.read(chunk.compressed_size), chunk.compression, chunk.uncompressed_size, crc
+        )
+        size = len(data)
+        starts: list[int] = []
+        add = starts.append
+        pos = 0
+        try:
+            while pos < size:
+                add(pos)
+                pos += 9 + unpack(data, pos)[0]
+        except struct.error:
+            raise _FastPathError from None
+        if pos != size or not starts:
+            raise _FastPathError
+        arr = np.frombuffer(data, dtype=np.uint8)
+        start = np.asarray(starts, dtype=np.int64)
+        start = start[arr[start] == _MESSAGE_OP]
+        if start.size == 0:
+            continue
+        if int(start[-1]) + _MESSAGE_HEADER > size:
+            raise _FastPathError
+        length = _gather(arr, start + 1, 8).view("<u8")[:, 0].astype(np.int64) - 22
+        channel = _gather(arr, start + 9, 2).view("<u2")[:, 0]
+        log_time = _gather(arr, start + 15, 8).view("<u8")[:, 0].astype(np.int64)
+        if np.any(length < 0):
+            raise _FastPathError
+        for cid in np.unique(channel).tolist():
+            if cid not in wanted:
+                continue
+            sel = channel == cid
+            lens = length[sel]
+            offs = start[sel] + _MESSAGE_HEADER
+            times = log_time[sel]
+            for width in np.unique(lens).tolist():
+                same = lens == width
+                if same.all():
+                    yield cid, _gather(arr, offs, width), times
+                else:
+                    yield cid, _gather(arr, offs[same], width), times[same]
+
+
+def _mcap_storages(reader: Reader) -> list[McapReader]:
+    """The MCAP storages whose chunks can be read directly (none if any cannot)."""
+    storage = reader.storage
+    if isinstance(storage, McapReader):
+        found = [storage]
+    elif (
+        isinstance(storage, DirectoryReader)
+        and storage.metadata.compression_mode != "message"
+        and storage.storages
+        and all(isinstance(s, McapReader) for s in storage.storages)
+    ):
+        found = [cast("McapReader", s) for s in storage.storages]
+    else:
+        return []
+    ok = all(getattr(s, "chunks", None) and getattr(s, "bio", None) for s in found)
+    return found if ok else []
 
 
 MessageSource = tuple[Iterator[tuple[Connection, int, bytes]], dict[int, str]]
@@ -847,24 +1004,38 @@ def read_topics(
         reader.close()
 
 
-def _read_open(
-    reader: Reader,
-    bag: Path,
-    topics: Mapping[str, str],
-    store: Typestore,
+def _read_mcap_chunks(
+    mcaps: Sequence[McapReader],
+    accs: Mapping[str, _Accumulator],
+    total: int,
     progress: ProgressCallback | None,
-) -> BagContents:
-    counts = {t: info.msgcount for t, info in reader.topics.items()}
-    types = {t: info.msgtype or "" for t, info in reader.topics.items()}
-    accs: dict[str, _Accumulator] = {}
-    conns: list[Connection] = []
-    for topic, msgtype in topics.items():
-        found = [c for c in reader.connections if c.topic == topic and c.msgtype == msgtype]
-        if not found:
+) -> int:
+    """Read the wanted topics chunk by chunk; return the number of messages."""
+    done = 0
+    for mcap in mcaps:
+        ids = {
+            c.id: accs[c.topic]
+            for c in mcap.connections
+            if c.topic in accs and c.msgtype == accs[c.topic].msgtype
+        }
+        if not ids:
             continue
-        accs[topic] = _Accumulator(topic, msgtype, _store_for_connection(store, found[0]))
-        conns.extend(found)
-    total = sum(c.msgcount for c in conns)
+        for cid, rows, times in _mcap_chunk_messages(mcap, list(ids)):
+            ids[cid].add_block(rows, times)
+            done += rows.shape[0]
+            if progress is not None:
+                progress(done, total)
+    return done
+
+
+def _read_messages(
+    reader: Reader,
+    conns: Sequence[Connection],
+    accs: Mapping[str, _Accumulator],
+    total: int,
+    progress: ProgressCallback | None,
+) -> int:
+    """Read the wanted topics message by message; return the number of messages."""
     done = 0
     sinks = {topic: (acc.raws.append, acc.stamps.append) for topic, acc in accs.items()}
     for source, ids in _message_sources(reader, conns) if conns else ():
@@ -880,6 +1051,42 @@ def _read_open(
                         item.flush()
                 if progress is not None:
                     progress(done, total)
+    return done
+
+
+def _read_open(
+    reader: Reader,
+    bag: Path,
+    topics: Mapping[str, str],
+    store: Typestore,
+    progress: ProgressCallback | None,
+) -> BagContents:
+    counts = {t: info.msgcount for t, info in reader.topics.items()}
+    types = {t: info.msgtype or "" for t, info in reader.topics.items()}
+    conns: list[Connection] = []
+    stores: dict[str, tuple[str, Typestore]] = {}
+    for topic, msgtype in topics.items():
+        found = [c for c in reader.connections if c.topic == topic and c.msgtype == msgtype]
+        if not found:
+            continue
+        stores[topic] = (msgtype, _store_for_connection(store, found[0]))
+        conns.extend(found)
+    total = sum(c.msgcount for c in conns)
+
+    def fresh() -> dict[str, _Accumulator]:
+        return {t: _Accumulator(t, mt, st) for t, (mt, st) in stores.items()}
+
+    accs = fresh()
+    done = -1
+    mcaps = _mcap_storages(reader) if conns else []
+    if mcaps:
+        try:
+            done = _read_mcap_chunks(mcaps, accs, total, progress)
+        except _FastPathError:
+            accs = fresh()
+            done = -1
+    if done < 0:
+        done = _read_messages(reader, conns, accs, total, progress)
     if progress is not None:
         progress(done, max(total, done))
     tables = {topic: acc.table() for topic, acc in accs.items()}

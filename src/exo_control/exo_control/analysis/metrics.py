@@ -810,7 +810,12 @@ def command_timing(
     delay = (cmd_stamp_ns - cmd_state_stamp_ns).astype(np.float64) * 1e-9
     late = int(np.count_nonzero(delay > period_s + 1e-9))
     lat = command_latency(cmd_receive_ns, cmd_state_stamp_ns, js_stamp_ns, js_receive_ns)
-    answered = np.isin(js_stamp_ns, cmd_state_stamp_ns)
+    answered_by = np.sort(cmd_state_stamp_ns, kind="stable")  # near-linear when sorted
+    if answered_by.size:
+        hit = np.clip(np.searchsorted(answered_by, js_stamp_ns), 0, answered_by.size - 1)
+        answered = answered_by[hit] == js_stamp_ns
+    else:
+        answered = np.zeros(js_stamp_ns.shape, dtype=np.bool_)
     first = int(cmd_state_stamp_ns.min()) if cmd_state_stamp_ns.size else 0
     considered = js_stamp_ns >= first if cmd_state_stamp_ns.size else np.zeros_like(answered)
     unanswered = int(np.count_nonzero(considered & ~answered))
@@ -1562,8 +1567,13 @@ def compute_metrics(data: ExoBagData, cfg: MetricsConfig | None = None) -> dict[
     recv_order = np.argsort(js.receive_ns, kind="stable")
     stamp_period = period_stats(js.stamp_ns[recv_order], cfg.period_s)
     receive_period = period_stats(js.receive_ns[recv_order], cfg.period_s)
+    recv_span = float(js.receive_ns.max() - js.receive_ns.min()) if js.receive_ns.size else 0.0
+    stamp_span = float(js.stamp_ns.max() - js.stamp_ns.min()) if js.stamp_ns.size else 0.0
     loop: dict[str, Any] = {
         "nominal_period_ms": cfg.period_s * 1e3,
+        # Stamp time over receive time: below 1 when a lockstep simulation runs slower than
+        # real time, in which case the receive periods measure the simulation, not the loop.
+        "real_time_factor": finite(stamp_span / recv_span) if recv_span > 0 else None,
         "joint_states_stamp_period": asdict(stamp_period),
         "joint_states_receive_period": asdict(receive_period),
     }

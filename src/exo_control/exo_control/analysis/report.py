@@ -112,7 +112,8 @@ def render_markdown(metrics: Mapping[str, Any], plots: Mapping[str, str]) -> str
         Markdown text.
     """
     bag = metrics["bag"]
-    lines = [f"# Run analysis: {Path(bag['path']).name}", ""]
+    title = "/".join(Path(bag["path"]).parts[-2:])
+    lines = [f"# Run analysis: {title}", ""]
     lines += _table(
         ["bag", "storage", "duration [s]", "joint states", "rate [Hz]", "joints", "sim clock"],
         [
@@ -284,6 +285,15 @@ def render_markdown(metrics: Mapping[str, Any], plots: Mapping[str, str]) -> str
         )
     lt = metrics["loop_timing"]
     lines += ["## Loop timing", ""]
+    rtf = lt.get("real_time_factor")
+    if rtf is not None:
+        lines += [
+            f"Stamp time / receive time (real-time factor): {_fmt(rtf)}"
+            + (
+                " — below 1, the receive periods show the simulation's pace." if rtf < 0.95 else "."
+            ),
+            "",
+        ]
     rows = []
     for key, label in (
         ("joint_states_stamp_period", "joint_states period (stamps)"),
