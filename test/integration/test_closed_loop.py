@@ -107,5 +107,8 @@ def test_loop_is_lockstep(paper_run: dict[str, Any]) -> None:
     data = paper_run["data"]
     stamps = np.array(sorted(data["state"]))
     assert np.all(np.diff(stamps) == 1_000_000)
-    answered = set(data["cmd"]) & set(data["state"])
-    assert len(answered) >= len(stamps) - 2  # the recording's first/last period may be cut
+    # While both topics were recorded (the recorder subscribes to them one after the
+    # other), every state was answered by exactly the command computed from it.
+    first, last = min(data["cmd"]), max(data["cmd"])
+    window = {int(s) for s in stamps if first <= s <= last}
+    assert window == {s for s in data["cmd"] if first <= s <= last}

@@ -23,7 +23,6 @@ analysis_throughput.py):
 
 from __future__ import annotations
 
-import os
 import struct
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -41,6 +40,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from exo_control import typestore
 from exo_control.analysis.series import (
     CANONICAL_JOINTS,
     DEFAULT_STATUS_NAMES,
@@ -57,12 +57,11 @@ from exo_control.analysis.series import (
     SupervisorSeries,
     TorqueCommandSeries,
 )
-from exo_control.errors import AnalysisError
+from exo_control.errors import AnalysisError, ConfigError
 
 #: Called with (messages read, messages expected) while reading.
 ProgressCallback = Callable[[int, int], None]
 
-EXO_MSGS_PACKAGE: Final = "exo_msgs"
 #: Messages gathered per topic before they are decoded (bounds the raw-bytes memory).
 CHUNK_MESSAGES: Final = 131_072
 #: Layouts remembered per topic; a topic with more distinct layouts still decodes.
@@ -118,67 +117,19 @@ DEFAULT_TOPICS: Final[tuple[TopicSpec, ...]] = (
 # --------------------------------------------------------------------------- typestore
 
 
-def find_msg_dirs(repo_root: Path | None = None) -> list[Path]:
-    """List the directories that may hold the exo_msgs ``.msg`` files, best first.
-
-    Installed share directories come first (``$AMENT_PREFIX_PATH``: each prefix, and each
-    isolated package prefix below it), then the source tree ``src/exo_msgs/msg``.
-
-    Args:
-        repo_root: Repository root; by default the one this file sits in.
-
-    Returns:
-        Existing directories that contain at least one ``.msg`` file.
-    """
-    candidates: list[Path] = []
-    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
-        base = Path(prefix)
-        candidates.append(base / "share" / EXO_MSGS_PACKAGE / "msg")
-        candidates.extend(sorted(base.glob(f"*/share/{EXO_MSGS_PACKAGE}/msg")))
-    root = repo_root if repo_root is not None else Path(__file__).resolve().parents[4]
-    candidates.append(root / "src" / EXO_MSGS_PACKAGE / "msg")
-    found: list[Path] = []
-    for cand in candidates:
-        if cand.is_dir() and any(cand.glob("*.msg")) and cand not in found:
-            found.append(cand)
-    return found
+find_msg_dirs = typestore.find_msg_dirs
 
 
 def exo_typestore(msg_dirs: Sequence[Path | str] | None = None) -> Typestore:
-    """Build a ROS 2 Jazzy typestore with the exo_msgs messages registered.
-
-    Args:
-        msg_dirs: Directories with ``.msg`` files, searched in order; the first that
-            exists is used. By default `find_msg_dirs`.
-
-    Returns:
-        The typestore.
+    """The ROS 2 Jazzy typestore with exo_msgs registered (`exo_control.typestore`).
 
     Raises:
-        AnalysisError: No directory with exo_msgs ``.msg`` files, or a file that does
-            not parse.
+        AnalysisError: No directory with exo_msgs ``.msg`` files, or one that does not parse.
     """
-    dirs = [Path(d) for d in msg_dirs] if msg_dirs is not None else find_msg_dirs()
-    msg_dir = next((d for d in dirs if d.is_dir() and any(d.glob("*.msg"))), None)
-    if msg_dir is None:
-        searched = ", ".join(str(d) for d in dirs) or "nothing (AMENT_PREFIX_PATH empty)"
-        msg = f"no exo_msgs .msg files found; searched {searched}"
-        raise AnalysisError(msg)
-    store = get_typestore(Stores.ROS2_JAZZY)
-    types: dict[str, Any] = {}
-    for path in sorted(msg_dir.glob("*.msg")):
-        name = f"{EXO_MSGS_PACKAGE}/msg/{path.stem}"
-        try:
-            types.update(get_types_from_msg(path.read_text(encoding="utf-8"), name))
-        except (OSError, TypesysError, ValueError) as exc:
-            msg = f"cannot parse {path}: {exc}"
-            raise AnalysisError(msg) from None
     try:
-        store.register(types)
-    except TypesysError as exc:
-        msg = f"cannot register exo_msgs from {msg_dir}: {exc}"
-        raise AnalysisError(msg) from None
-    return store
+        return typestore.exo_typestore(msg_dirs)
+    except ConfigError as exc:
+        raise AnalysisError(str(exc)) from None
 
 
 def _store_for_connection(base: Typestore, conn: Connection) -> Typestore:
