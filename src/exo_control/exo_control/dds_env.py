@@ -31,6 +31,10 @@ def repo_root() -> Path:
     for parent in here.parents:
         if (parent / "config" / "dds" / "loopback.env").is_file():
             return parent
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        share = Path(prefix) / "share" / "exo_control"
+        if (share / "config" / "dds" / "loopback.env").is_file():
+            return share
     raise ConfigError(
         "cannot find config/dds/loopback.env: set EXO_ROOT to the repository or source "
         "ros_ws/env.sh"

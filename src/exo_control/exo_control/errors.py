@@ -29,3 +29,7 @@ class TransitionError(ExoControlError):
 
 class AnalysisError(ExoControlError):
     """A bag is missing, unreadable or lacks the topics an analysis needs."""
+
+
+class BringupError(ExoControlError):
+    """A node could not be started, did not come up, or died."""

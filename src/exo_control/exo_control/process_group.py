@@ -20,16 +20,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TextIO
 
-from exo_control.errors import ExoControlError
+from exo_control.errors import BringupError
 
 #: Time a node gets to exit after SIGINT before it is sent SIGTERM.
 SIGINT_TIMEOUT_S = 5.0
 #: Time after SIGTERM before SIGKILL.
 SIGTERM_TIMEOUT_S = 2.0
-
-
-class BringupError(ExoControlError):
-    """A node could not be started, did not come up, or died."""
 
 
 @dataclass(frozen=True)

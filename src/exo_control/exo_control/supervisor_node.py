@@ -187,7 +187,7 @@ class TrajectorySupervisorNode(Node):
             mode=int(snap.mode),
             mode_name=snap.mode_name,
             scenario=snap.scenario_name,
-            segment_index=max(snap.segment_index, 0),
+            segment_index=snap.segment_index,
             time_in_segment=snap.time_in_segment_s,
             cycle=snap.cycle_count,
             blending=snap.blending,
