@@ -62,6 +62,10 @@ class NodeTemplate:
     publishes: tuple[str, ...] = ()
     subscribes: tuple[str, ...] = ()
     services: tuple[str, ...] = ()
+    node_names: tuple[str, ...] = ()
+    """Nodes a process hosts when it is not the one node `name` (a composed process:
+    graphs/sim_composed.yaml). The bringup waits for each of them, and looks for
+    `publishes`, `subscribes` and `services` on any of them. Empty: the node `name`."""
 
 
 @dataclass(frozen=True)
@@ -125,7 +129,14 @@ def load_graph(path: Path) -> Graph:
                     executable=str(entry["executable"]),
                     **{
                         k: tuple(entry.get(k, ()))
-                        for k in ("params", "inputs", "publishes", "subscribes", "services")
+                        for k in (
+                            "params",
+                            "inputs",
+                            "publishes",
+                            "subscribes",
+                            "services",
+                            "node_names",
+                        )
                     },
                 )
             )
@@ -200,24 +211,44 @@ class GraphProbe:
         """Process callbacks for at most `timeout_s`."""
         self.executor.spin_once(timeout_sec=timeout_s)
 
-    def missing(self, spec: NodeSpec) -> list[str]:
-        """What of `spec` the graph does not show yet (empty when the node is up)."""
+    def missing(self, spec: NodeSpec, node_names: Sequence[str] = ()) -> list[str]:
+        """What of `spec` the graph does not show yet (empty when the node is up).
+
+        `node_names`: the nodes of a process hosting several (NodeTemplate.node_names);
+        each must be in the graph, and the topics and services may be on any of them.
+        """
         node = self.node
         names = {n for n, ns in node.get_node_names_and_namespaces() if ns == "/"}
-        if spec.name not in names:
-            return [f"node /{spec.name} not in the graph"]
+        hosted = tuple(node_names) or (spec.name,)
+        absent = [f"node /{n} not in the graph" for n in hosted if n not in names]
+        if absent:
+            return absent
         gaps = []
-        pubs = {t for t, _ in node.get_publisher_names_and_types_by_node(spec.name, "/")}
+        pubs = {t for n in hosted for t, _ in node.get_publisher_names_and_types_by_node(n, "/")}
         gaps += [f"publisher {t}" for t in spec.publishes if t not in pubs]
-        subs = {t for t, _ in node.get_subscriber_names_and_types_by_node(spec.name, "/")}
+        subs = {t for n in hosted for t, _ in node.get_subscriber_names_and_types_by_node(n, "/")}
         for topic in spec.subscribes:
             if topic not in subs:
                 gaps.append(f"subscription {topic}")
             elif node.count_publishers(topic) == 0:
                 gaps.append(f"a publisher for its subscription {topic}")
-        srvs = {s for s, _ in node.get_service_names_and_types_by_node(spec.name, "/")}
+        srvs = {s for n in hosted for s, _ in node.get_service_names_and_types_by_node(n, "/")}
         gaps += [f"service {s}" for s in spec.services if s not in srvs]
         return gaps
+
+    def call_set_mode(self, mode: int, scenario: str = "", timeout_s: float = 10.0) -> Any:
+        """Call /exo/set_mode and return the response, accepted or not.
+
+        Raises:
+            BringupError: no service, or no answer in time.
+        """
+        wait_until(self._set_mode.service_is_ready, timeout_s, "service /exo/set_mode", self.spin)
+        future = self._set_mode.call_async(self._SetMode.Request(mode=mode, scenario=scenario))
+        wait_until(future.done, timeout_s, "the answer of /exo/set_mode", self.spin)
+        response = future.result()
+        if response is None:
+            raise BringupError(f"/exo/set_mode gave no response to mode {mode}")
+        return response
 
     def set_mode(self, mode: int, scenario: str = "", timeout_s: float = 10.0) -> Any:
         """Call /exo/set_mode and return the response.
@@ -225,14 +256,9 @@ class GraphProbe:
         Raises:
             BringupError: no service, no answer in time, or the supervisor refused.
         """
-        wait_until(self._set_mode.service_is_ready, timeout_s, "service /exo/set_mode", self.spin)
-        request = self._SetMode.Request(mode=mode, scenario=scenario)
-        future = self._set_mode.call_async(request)
-        wait_until(future.done, timeout_s, "the answer of /exo/set_mode", self.spin)
-        response = future.result()
-        if response is None or not response.success:
-            reason = response.message if response is not None else "no response"
-            raise BringupError(f"the supervisor refused mode {mode}: {reason}")
+        response = self.call_set_mode(mode, scenario, timeout_s)
+        if not response.success:
+            raise BringupError(f"the supervisor refused mode {mode}: {response.message}")
         return response
 
     def close(self) -> None:
@@ -258,6 +284,8 @@ class Bringup:
         self.group = ProcessGroup(self.env, log_dir=log_dir, sink=sink)
         self.probe: GraphProbe | None = None
         self.bag_path: Path | None = None
+        #: Nodes hosted by each process that hosts several (graph `node_names`).
+        self.node_names: dict[str, tuple[str, ...]] = {}
 
     def inputs(self) -> dict[str, str]:
         """Values for the graph's `inputs`."""
@@ -271,9 +299,12 @@ class Bringup:
         # The probe joins the same DDS domain with the same profile as the nodes.
         dds_env.apply_to_current_process(self.options.dds_profile, self.options.domain_id)
         self.probe = GraphProbe()
+        self.node_names = {n.name: n.node_names for n in self.graph.nodes if n.node_names}
         specs = self.graph.specs(self.inputs(), self.config)
         for spec in specs:
-            extra = self.options.extra_parameters.get(spec.name, {})
+            extra: dict[str, str] = {}
+            for name in (*self.node_names.get(spec.name, ()), spec.name):
+                extra.update(self.options.extra_parameters.get(name, {}))
             if extra:
                 spec = NodeSpec(**{**spec.__dict__, "parameters": {**spec.parameters, **extra}})
             self.group.start(spec)
@@ -306,12 +337,14 @@ class Bringup:
         pending = list(specs)
         while pending:
             self.group.check_alive()
-            pending = [s for s in pending if probe.missing(s)]
+            pending = [s for s in pending if probe.missing(s, self.node_names.get(s.name, ()))]
             if not pending:
                 break
             if time.monotonic() > deadline:
                 detail = "; ".join(
-                    f"{s.name}: missing {', '.join(probe.missing(s))}" for s in pending
+                    f"{s.name}: missing "
+                    f"{', '.join(probe.missing(s, self.node_names.get(s.name, ())))}"
+                    for s in pending
                 )
                 raise BringupError(
                     f"{len(pending)} node(s) did not come up within "
@@ -446,7 +479,9 @@ def parse_args(argv: Sequence[str] | None) -> RunOptions:
     parser.add_argument("--no-record", action="store_true", help="do not record a bag")
     parser.add_argument("--no-analyze", action="store_true", help="do not analyse the bag")
     parser.add_argument("--duration", type=float, help="graph time to run a WALK scenario, s")
-    parser.add_argument("--timeout", type=float, default=900.0, help="wall-clock limit, s")
+    parser.add_argument(
+        "--timeout", type=float, default=900.0, help="wall-clock limit on the scenario's end, s"
+    )
     parser.add_argument("--ready-timeout", type=float, default=READY_TIMEOUT_S)
     parser.add_argument(
         "--dds",

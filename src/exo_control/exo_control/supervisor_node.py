@@ -220,9 +220,12 @@ class TrajectorySupervisorNode(Node):
             ok, message = False, str(exc)
         res.success, res.message = ok, message
         res.current_mode = int(self.supervisor.mode)
-        (self.get_logger().info if ok else self.get_logger().warning)(
-            f"set_mode {mode.name}{' ' + req.scenario if req.scenario else ''}: {message}"
-        )
+        text = f"set_mode {mode.name}{' ' + req.scenario if req.scenario else ''}: {message}"
+        # rclpy ties a severity to the calling line: one call site per severity.
+        if ok:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
         self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
         return res
 
