@@ -58,7 +58,14 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
             probe.spin,
             group.check_alive,
         )
-    probe.set_mode(1)  # HOLD: references stream, the loop closes
+    # HOLD (references stream, the loop closes) once the supervisor has seen a state.
+    wait_until(
+        lambda: probe.call_set_mode(1).success,
+        30.0,
+        "the supervisor to HOLD",
+        probe.spin,
+        group.check_alive,
+    )
 
     def driver_status() -> Any:
         for array in reversed(diags):
