@@ -271,6 +271,31 @@ def run_analysis(
     return AnalysisRun(metrics, files, read_messages, seconds)
 
 
+def recover_if_needed(bag: Path, *, quiet: bool = False) -> Path:
+    """Recover a bag whose recording was killed before analysing it.
+
+    A bag without an MCAP footer or with the recorder's snapshot metadata is rewritten
+    into ``<bag>_recovered`` (`exo_control.bag_recover`); others are used as they are.
+
+    Raises:
+        AnalysisError: The bag needs recovery and it failed.
+    """
+    from exo_control.bag_recover import needs_recovery, recover_bag
+    from exo_control.recording import RecorderError
+
+    try:
+        if not Path(bag).exists() or not needs_recovery(bag):
+            return Path(bag)
+        recovered = recover_bag(bag, overwrite=True)
+    except RecorderError as exc:
+        raise AnalysisError(
+            f"cannot read bag {bag}: not closed, and recovery failed: {exc}"
+        ) from None
+    if not quiet:
+        print(f"{bag}: the recording was not closed; analysing the recovered {recovered}")
+    return recovered
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``analyze``.
 
@@ -287,9 +312,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code) if isinstance(exc.code, int) else EXIT_USAGE
     bar = ProgressBar(sys.stderr) if not args.quiet else None
     outdir = args.output_dir if args.output_dir is not None else default_output_dir(args.bag)
+    bag = args.bag
     try:
+        bag = recover_if_needed(bag, quiet=args.quiet)
         run = run_analysis(
-            args.bag,
+            bag,
             outdir,
             cfg=config_from_args(args),
             topics=args.topics,
