@@ -38,6 +38,8 @@ setup(
             "composed_loop = exo_control.composed_loop:main",
             "bringup = exo_control.bringup:main",
             "bag_recorder = exo_control.bag_recorder:main",
+            "bag_replay = exo_control.bag_replay:main",
+            "bag_recover = exo_control.bag_recover:main",
             "analyze = exo_control.analyze:main",
         ],
     },

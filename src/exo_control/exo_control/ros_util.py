@@ -22,10 +22,24 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from exo_control.errors import ConfigError, ExoControlError
 
-#: QoS of the subscriptions of the 1 kHz loop: reliable, shallow (a controller wants the
-#: newest sample, not a backlog).
+#: Benchmark knob (bench/loop_timing.py --sub-depth, docs/LOOP_TIMING.md): the depth of
+#: LOOP_QOS, read once at import; unset keeps 1.
+LOOP_SUB_DEPTH_ENV = "EXO_LOOP_SUB_DEPTH"
+
+
+def _loop_sub_depth(default: int = 1) -> int:
+    value = os.environ.get(LOOP_SUB_DEPTH_ENV, "").strip()
+    if not value:
+        return default
+    if not value.isdigit() or not 1 <= int(value) <= 1000:
+        raise ConfigError(f"{LOOP_SUB_DEPTH_ENV}={value!r}: expected an integer 1 .. 1000")
+    return int(value)
+
+
+#: QoS of the subscriptions of the 1 kHz loop: reliable, depth 1 (a controller wants the
+#: newest sample, not a backlog of stale states: docs/LOOP_TIMING.md measured the tail).
 LOOP_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
+    history=HistoryPolicy.KEEP_LAST, depth=_loop_sub_depth(), reliability=ReliabilityPolicy.RELIABLE
 )
 #: QoS of the publishers of the loop topics: the same, with a deeper history, so that a
 #: reliable reader that falls behind for up to 0.2 s (the bag recorder on a loaded
@@ -55,6 +69,10 @@ EXECUTOR_ENV = "EXO_EXECUTOR"
 #: cyclic garbage collector stops re-scanning the start-up objects (models, modules);
 #: `off` disables it. Unset: Python's default.
 GC_ENV = "EXO_GC"
+#: Environment variable: the interpreter's GIL switch interval, s (sys.setswitchinterval;
+#: Python's default 0.005). A thread woken from a sleep waits up to this long for the GIL
+#: while another thread runs Python: the simulation loop behind a busy executor.
+SWITCH_INTERVAL_ENV = "EXO_SWITCH_INTERVAL_S"
 #: Wake-up bound of the EventsExecutor's spin_once loop, s (shutdown latency only).
 EVENTS_SPIN_TIMEOUT_S = 0.1
 
@@ -79,11 +97,13 @@ def describe(
     constraints: str = "",
 ) -> ParameterDescriptor:
     """A ParameterDescriptor with an optional numeric range."""
-    d = ParameterDescriptor(description=description, read_only=read_only,
-                            additional_constraints=constraints)
+    d = ParameterDescriptor(
+        description=description, read_only=read_only, additional_constraints=constraints
+    )
     if float_range is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float_range[0],
-                                                     to_value=float_range[1], step=0.0)]
+        d.floating_point_range = [
+            FloatingPointRange(from_value=float_range[0], to_value=float_range[1], step=0.0)
+        ]
     if int_range is not None:
         d.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
     return d
@@ -139,21 +159,44 @@ def executor_from_env(value: str | None = None) -> tuple[str, Callable[[], Any]]
 
 
 def spin(executor: Any) -> None:
-    """Spin until shutdown; the EventsExecutor through spin_once (its spin() busy-loops
-    without serving callbacks with this rclpy, TOOLCHAIN_NOTES.md)."""
-    if type(executor).__name__ == "EventsExecutor":
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
-    else:
-        executor.spin()
+    """Spin `executor` until shutdown.
+
+    The EventsExecutor is driven through spin_once: its spin() busy-loops without serving
+    callbacks with this rclpy (TOOLCHAIN_NOTES.md). A RuntimeError raised after the
+    context was shut down (a take racing the shutdown) ends the spin quietly.
+    """
+    try:
+        if type(executor).__name__ == "EventsExecutor":
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
+        else:
+            executor.spin()
+    except RuntimeError:
+        # Under load, a take that races the shutdown of the context fails in pybind11
+        # ("Unable to convert call argument '0' to Python object"; also seen upstream,
+        # ros/joint_state_publisher#117). Once the context is down that is a clean stop.
+        if rclpy.ok():
+            raise
 
 
 def tune_gc_from_env() -> str:
-    """Apply $EXO_GC (`freeze`, `off` or unset) once the nodes are built; return it.
+    """Apply $EXO_GC and $EXO_SWITCH_INTERVAL_S once the nodes are built.
+
+    Returns:
+        The GC mode: `freeze`, `off` or `default`.
 
     Raises:
-        ConfigError: On an unknown value.
+        ConfigError: On an unknown or out-of-range value.
     """
+    interval = os.environ.get(SWITCH_INTERVAL_ENV, "").strip()
+    if interval:
+        try:
+            interval_s = float(interval)
+        except ValueError:
+            interval_s = -1.0
+        if not 1e-6 <= interval_s <= 0.1:
+            raise ConfigError(f"{SWITCH_INTERVAL_ENV}={interval!r}: expected 1e-6 .. 0.1 s")
+        sys.setswitchinterval(interval_s)
     value = os.environ.get(GC_ENV, "").strip()
     if value == "freeze":
         gc.collect()

@@ -24,9 +24,12 @@ rad/s, effort = applied torque N·m), /clock (lockstep), /diagnostics; subscribe
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -47,46 +50,111 @@ from exo_sim.plant import (
     SimulatedLeg,
     validate_command,
 )
-from exo_sim.timing import DeadlineMonitor, DeadlineStatus
+from exo_sim.timing import DeadlineMonitor, DeadlineStatus, LatencyStats, LatencySummary
 
 NS = 1_000_000_000
 #: Wall time between republications of a state nobody answered yet (lockstep start-up).
 LOCKSTEP_REPUBLISH_S = 0.1
+#: Latency bound under which the loop is safe with the paper's gains (PAPER_NOTES.md), s;
+#: the timing report gives the share of periods answered within it beside the deadline's.
+SAFE_LATENCY_S = 0.0005
+#: Highest SCHED_FIFO priority the thread-placement parameters accept (Linux: 1..99).
+MAX_RT_PRIORITY = 98
 
 
 class SimJointDriver(Node):
     """Simulated joint driver node."""
 
+    # Timing report (set in _init_timing_report): the state stamp of the last answer
+    # counted, and time.monotonic() of the last publication.
+    _report_last_answered_ns: int
+    _report_last_pub: float
+
     def __init__(self) -> None:
         super().__init__("sim_joint_driver")
         d = ros_util.describe
         self.declare_parameter("robot_file", "", d("robot YAML (config/robots)", read_only=True))
-        self.declare_parameter("control_mode", "lockstep",
-                               d("lockstep or realtime", read_only=True,
-                                 constraints="one of: lockstep, realtime"))
-        self.declare_parameter("control_period_s", 0.001,
-                               d("control period", read_only=True, float_range=(1e-4, 0.02)))
-        self.declare_parameter("substeps", 10, d("integration substeps per period",
-                                                 read_only=True, int_range=(1, 100)))
-        self.declare_parameter("command_timeout_s", 0.01,
-                               d("age after which a command is dropped to zero torque",
-                                 read_only=True, float_range=(1e-4, 1.0)))
-        self.declare_parameter("initial_position_deg", [0.0, 0.0, 0.0],
-                               d("posture at start and on reset (hip, knee, ankle)", read_only=True))
-        self.declare_parameter("lockstep_command_wait_s", 1.0,
-                               d("lockstep: wall time to wait for a command before a "
-                                 "zero-torque period", read_only=True, float_range=(0.001, 60.0)))
-        self.declare_parameter("deadline_s", 0.001,
-                               d("realtime: state-to-command latency bound", read_only=True,
-                                 float_range=(1e-5, 0.02)))
-        self.declare_parameter("max_consecutive_misses", 5,
-                               d("realtime: misses in a row that make a safety fault",
-                                 read_only=True, int_range=(0, 1000)))
-        self.declare_parameter("max_miss_ratio", 0.01,
-                               d("realtime: tolerated share of misses over the window",
-                                 read_only=True, float_range=(0.0, 1.0)))
-        self.declare_parameter("diagnostics_period_s", 1.0,
-                               d("period of /diagnostics", read_only=True, float_range=(0.05, 60.0)))
+        self.declare_parameter(
+            "control_mode",
+            "lockstep",
+            d("lockstep or realtime", read_only=True, constraints="one of: lockstep, realtime"),
+        )
+        self.declare_parameter(
+            "control_period_s", 0.001, d("control period", read_only=True, float_range=(1e-4, 0.02))
+        )
+        self.declare_parameter(
+            "substeps", 10, d("integration substeps per period", read_only=True, int_range=(1, 100))
+        )
+        self.declare_parameter(
+            "command_timeout_s",
+            0.01,
+            d(
+                "age after which a command is dropped to zero torque",
+                read_only=True,
+                float_range=(1e-4, 1.0),
+            ),
+        )
+        self.declare_parameter(
+            "initial_position_deg",
+            [0.0, 0.0, 0.0],
+            d("posture at start and on reset (hip, knee, ankle)", read_only=True),
+        )
+        self.declare_parameter(
+            "lockstep_command_wait_s",
+            1.0,
+            d(
+                "lockstep: wall time to wait for a command before a zero-torque period",
+                read_only=True,
+                float_range=(0.001, 60.0),
+            ),
+        )
+        self.declare_parameter(
+            "deadline_s",
+            0.001,
+            d("realtime: state-to-command latency bound", read_only=True, float_range=(1e-5, 0.02)),
+        )
+        self.declare_parameter(
+            "max_consecutive_misses",
+            5,
+            d(
+                "realtime: misses in a row that make a safety fault",
+                read_only=True,
+                int_range=(0, 1000),
+            ),
+        )
+        self.declare_parameter(
+            "max_miss_ratio",
+            0.01,
+            d(
+                "realtime: tolerated share of misses over the window",
+                read_only=True,
+                float_range=(0.0, 1.0),
+            ),
+        )
+        self.declare_parameter(
+            "arm_timeout_s",
+            2.0,
+            d(
+                "realtime: a loop not armed this long after the first command is a fault",
+                read_only=True,
+                float_range=(0.01, 600.0),
+            ),
+        )
+        self.declare_parameter(
+            "arm_after_periods",
+            200,
+            d(
+                "realtime: answered periods in a row before deadlines are watched",
+                read_only=True,
+                int_range=(1, 100000),
+            ),
+        )
+        self.declare_parameter(
+            "diagnostics_period_s",
+            1.0,
+            d("period of /diagnostics", read_only=True, float_range=(0.05, 60.0)),
+        )
+        self._declare_timing_parameters()
 
         mode = str(self.get_parameter("control_mode").value)
         if mode not in ("lockstep", "realtime"):
@@ -99,9 +167,13 @@ class SimJointDriver(Node):
         model = LegModel(spec)
         period_s = float(self.get_parameter("control_period_s").value)
         limits = tuple(
-            JointLimits.from_actuator(j.position_min_rad, j.position_max_rad,
-                                      j.actuator_speed_limit_rad_s, j.actuator_torque_limit_nm,
-                                      j.safe_torque_limit_nm)
+            JointLimits.from_actuator(
+                j.position_min_rad,
+                j.position_max_rad,
+                j.actuator_speed_limit_rad_s,
+                j.actuator_torque_limit_nm,
+                j.safe_torque_limit_nm,
+            )
             for j in spec.joints
         )
         try:
@@ -119,23 +191,27 @@ class SimJointDriver(Node):
             raise ConfigError(str(exc)) from None
         self.names = list(model.joint_names)
         self.period_ns = self.config.period_ns
-        self.monitor = DeadlineMonitor(
+        self.monitor = _StreakCountingMonitor(
             period_s,
             int(self.get_parameter("max_consecutive_misses").value),
             float(self.get_parameter("max_miss_ratio").value),
             window=1000,
             deadline_s=min(float(self.get_parameter("deadline_s").value), period_s),
-            latency_capacity=100_000,
+            latency_capacity=int(self.get_parameter("latency_capacity").value),  # report
+            streak_limit=int(self.get_parameter("report_streak_limit").value),  # report
         )
         self.wait_s = float(self.get_parameter("lockstep_command_wait_s").value)
+        self.arm_after_periods = int(self.get_parameter("arm_after_periods").value)
+        self._t_offset_ns = 0
+        self.arm_timeout_s = float(self.get_parameter("arm_timeout_s").value)
 
         # Shared between the subscription callback and the loop thread.
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
         self._plant_lock = threading.Lock()
         self._cmd_tau = np.zeros(len(self.names))
-        self._cmd_state_ns = -1          # state stamp the newest valid command answers
-        self._cmd_arrival = -math.inf    # time.monotonic() of its arrival
+        self._cmd_state_ns = -1  # state stamp the newest valid command answers
+        self._cmd_arrival = -math.inf  # time.monotonic() of its arrival
         self._published_at: dict[int, float] = {}
         self._stop = threading.Event()
         self.rejected = 0
@@ -147,28 +223,35 @@ class SimJointDriver(Node):
         self.fault_reason = ""
         self._t0_wall_ns = time.time_ns()
 
-        self.state_pub = self.create_publisher(JointState, "/exo/joint_states", ros_util.LOOP_QOS)
+        self.state_pub = self.create_publisher(
+            JointState, "/exo/joint_states", ros_util.LOOP_PUB_QOS
+        )
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.lockstep else None
         self.diag_pub = self.create_publisher(ros_util.DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointTorqueCommand, "/exo/joint_torque_command",
-                                 self._on_command, ros_util.LOOP_QOS)
+        self.create_subscription(
+            JointTorqueCommand, "/exo/joint_torque_command", self._on_command, ros_util.LOOP_QOS
+        )
         self.create_service(Trigger, "/exo/driver/reset", self._on_reset)
         self.create_service(Trigger, "/exo/driver/clear_fault", self._on_clear_fault)
         self.create_timer(float(self.get_parameter("diagnostics_period_s").value), self._diagnose)
         self._state_msg = JointState(name=self.names)
+        self._init_timing_report()
+        self.create_service(Trigger, "/exo/driver/timing_report", self._on_timing_report)
         self._thread = threading.Thread(target=self._run_loop, name="sim-loop", daemon=True)
         self._thread.start()
+        self.placement: dict[str, object] = self._apply_thread_placement()
         self.get_logger().info(
             f"{spec.name}: {mode}, period {period_s * 1e3:.3f} ms, "
             f"{self.config.substeps} substeps, torque limits "
-            f"{[round(lim.torque_max_nm, 1) for lim in limits]} N·m")
+            f"{[round(lim.torque_max_nm, 1) for lim in limits]} N·m"
+        )
 
     # -- time ---------------------------------------------------------------------------
 
     def _now_ns(self) -> int:
         """Stamp of the current state: simulated time, or wall time in real time."""
         if self.lockstep:
-            return self.leg.step_count * self.period_ns
+            return self._t_offset_ns + self.leg.step_count * self.period_ns
         return time.time_ns()
 
     # -- subscription: validate and store ------------------------------------------------
@@ -180,8 +263,9 @@ class SimJointDriver(Node):
         except CommandRejected as exc:
             self.rejected += 1
             self.last_reject = exc.reason
-            self.get_logger().warning(f"rejected torque command: {exc.reason}",
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f"rejected torque command: {exc.reason}", throttle_duration_sec=1.0
+            )
             return
         state_ns = ros_util.stamp_ns(msg.state_stamp)
         with self._cond:
@@ -189,6 +273,12 @@ class SimJointDriver(Node):
             self._cmd_state_ns = state_ns
             self._cmd_arrival = arrival
             self._cond.notify_all()
+            published = self._published_at.get(state_ns)
+        if published is not None and state_ns != self._report_last_answered_ns:
+            # Timing report only: the latency of every first answer, also those that came
+            # after the period (the monitor sees a command only until the next period).
+            self._report_last_answered_ns = state_ns
+            self._report_arrivals.add(max(arrival - published, 0.0))
 
     # -- loops --------------------------------------------------------------------------
 
@@ -198,8 +288,13 @@ class SimJointDriver(Node):
         msg.position = self.leg.q_rad.tolist()
         msg.velocity = self.leg.qd_rad_s.tolist()
         msg.effort = list(map(float, tau_applied))
+        t_pub = time.monotonic()
+        if not self.lockstep:  # timing report only: the achieved period
+            if self._report_last_pub > 0.0:
+                self._report_intervals.add(t_pub - self._report_last_pub)
+            self._report_last_pub = t_pub
         with self._lock:
-            self._published_at[stamp_ns] = time.monotonic()
+            self._published_at[stamp_ns] = t_pub
             if len(self._published_at) > 64:
                 for key in sorted(self._published_at)[:32]:
                     del self._published_at[key]
@@ -224,6 +319,13 @@ class SimJointDriver(Node):
     def _fault(self, reason: str) -> None:
         if not self.fault_reason:
             self.fault_reason = reason
+            self._report_faults.append(
+                {
+                    "after_s": round(time.monotonic() - self._report_t0, 3),
+                    "period": self.monitor.counters().periods,
+                    "reason": reason,
+                }
+            )
             self.get_logger().error(f"safety fault: {reason}; holding zero torque")
 
     def _run_loop(self) -> None:
@@ -248,14 +350,19 @@ class SimJointDriver(Node):
             if self._stop.is_set():
                 return
             started = True
-            if not answered or self.fault_reason:
+            if self.fault_reason:
+                # Latched fault (the plant refuses to step until a reset): offer the state
+                # at the republish rate instead of spinning on it.
+                self._stop.wait(LOCKSTEP_REPUBLISH_S)
+                continue
+            if not answered:
                 self.zero_torque_periods += 1
-                if not answered:
-                    self.missing += 1
-                    self.get_logger().warning(
-                        f"no command for the state at t={stamp / NS:.3f} s within "
-                        f"{self.wait_s:.2f} s; integrating with zero torque",
-                        throttle_duration_sec=1.0)
+                self.missing += 1
+                self.get_logger().warning(
+                    f"no command for the state at t={stamp / NS:.3f} s within "
+                    f"{self.wait_s:.2f} s; integrating with zero torque",
+                    throttle_duration_sec=1.0,
+                )
                 tau = np.zeros(len(self.names))
             tau_applied = self._step(tau)
 
@@ -285,7 +392,7 @@ class SimJointDriver(Node):
         period_s = self.period_ns / NS
         tau_applied: Any = np.zeros(len(self.names))
         next_t = time.monotonic()
-        armed = False
+        self._rearm()
         stamp = self._now_ns()
         self._publish_state(stamp, tau_applied)
         while not self._stop.is_set():
@@ -294,16 +401,39 @@ class SimJointDriver(Node):
             now = time.monotonic()
             with self._lock:
                 answered = self._cmd_state_ns == stamp
-                latency = self._cmd_arrival - self._published_at.get(stamp, now) if answered else None
+                latency = (
+                    self._cmd_arrival - self._published_at.get(stamp, now) if answered else None
+                )
                 tau = self._cmd_tau.copy()
                 age = now - self._cmd_arrival
-            # Deadlines are watched once the controller has answered a first time.
-            armed = armed or answered
+            # Deadlines are watched once the loop has closed: `arm_after_periods` answered
+            # periods in a row (start-up of the controller's first callbacks is slow).
+            self._streak = self._streak + 1 if answered else 0
+            if answered and self._first_answer is None:
+                self._first_answer = now
+            armed = self._armed
+            if not armed and self._streak >= self.arm_after_periods:
+                armed = self._armed = True
+                self.get_logger().info(
+                    f"loop closed; deadline watch armed after {self._streak} periods"
+                )
+            elif (
+                not armed
+                and self._first_answer is not None
+                and now - self._first_answer > self.arm_timeout_s
+            ):
+                # Commands arrive but never on time for long: as unsafe as a missed streak.
+                self._fault(
+                    f"control loop never met its deadline for {self.arm_after_periods} periods "
+                    f"in a row within {self.arm_timeout_s:.1f} s of the first command"
+                )
             status = self.monitor.record(latency) if armed else DeadlineStatus.OK
             if status is DeadlineStatus.FAULT:
                 c = self.monitor.counters()
-                self._fault(f"control loop missed {c.consecutive_misses} deadlines in a row "
-                            f"({c.late} late, {c.missing} missing of {c.periods})")
+                self._fault(
+                    f"control loop missed {c.consecutive_misses} deadlines in a row "
+                    f"({c.late} late, {c.missing} missing of {c.periods})"
+                )
             if self.fault_reason or age > self.config.command_timeout_s:
                 tau = np.zeros(len(self.names))
                 self.zero_torque_periods += 1
@@ -313,17 +443,260 @@ class SimJointDriver(Node):
             stamp = self._now_ns()
             self._publish_state(stamp, tau_applied)
 
+    # -- timing report and thread placement (measurement and options only) -------------
+
+    def _declare_timing_parameters(self) -> None:
+        d = ros_util.describe
+        self.declare_parameter(
+            "timing_report_path",
+            "",
+            d(
+                "realtime: JSON summary of the deadline monitor, written on "
+                "shutdown and on /exo/driver/timing_report ('' = none)",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "latency_capacity",
+            100_000,
+            d(
+                "latency samples kept for the percentiles (the last N "
+                "periods; 100000 covers 100 s at 1 kHz)",
+                read_only=True,
+                int_range=(1000, 10_000_000),
+            ),
+        )
+        self.declare_parameter(
+            "report_streak_limit",
+            0,
+            d(
+                "timing report: a miss streak longer than this counts as "
+                "fault-long; 0 = max_consecutive_misses (a benchmark raises "
+                "that to keep the scenario running and counts against the "
+                "production value here)",
+                read_only=True,
+                int_range=(0, 1000),
+            ),
+        )
+        self.declare_parameter(
+            "cpu_affinity",
+            "",
+            d(
+                "CPUs of every thread of the process (taskset -c list, "
+                "e.g. '0' or '0-1'); '' = inherit. Applied when permitted, "
+                "logged when not",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "rt_priority",
+            0,
+            d(
+                "SCHED_FIFO priority of every thread but the simulation loop "
+                "(executor, DDS); 0 = normal scheduling. Applied when "
+                "permitted, logged when not",
+                read_only=True,
+                int_range=(0, MAX_RT_PRIORITY),
+            ),
+        )
+        self.declare_parameter(
+            "loop_cpu_affinity",
+            "",
+            d("CPUs of the simulation-loop thread; '' = as cpu_affinity", read_only=True),
+        )
+        self.declare_parameter(
+            "loop_rt_priority",
+            0,
+            d(
+                "SCHED_FIFO priority of the simulation-loop thread; 0 = normal "
+                "scheduling. Applied when permitted, logged when not",
+                read_only=True,
+                int_range=(0, MAX_RT_PRIORITY),
+            ),
+        )
+        p = self.get_parameter
+        path = str(p("timing_report_path").value)
+        self.report_path: Path | None = Path(path) if path else None
+        try:
+            cpus = parse_cpu_list(str(p("cpu_affinity").value))
+            loop_cpus = parse_cpu_list(str(p("loop_cpu_affinity").value)) or cpus
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self._placement_request = (
+            cpus,
+            int(p("rt_priority").value),
+            loop_cpus,
+            int(p("loop_rt_priority").value),
+        )
+
+    def _init_timing_report(self) -> None:
+        capacity = int(self.get_parameter("latency_capacity").value)
+        self._report_arrivals = LatencyStats(capacity)
+        self._report_intervals = LatencyStats(capacity)
+        self._report_faults: list[dict[str, object]] = []
+        self._report_last_answered_ns = -1
+        self._report_last_pub = 0.0
+        self._report_started = time.monotonic()
+        self._reset_timing_report()
+
+    def _reset_timing_report(self) -> None:
+        """Start the report's window (at start and with the monitor on clear_fault)."""
+        self._report_t0 = time.monotonic()
+        self._report_steps0 = self.leg.step_count
+        self._report_zero0 = self.zero_torque_periods
+        self._report_arrivals.clear()
+        self._report_intervals.clear()
+        self._report_faults.clear()
+
+    def _report_rate_hz(self) -> float:
+        elapsed = time.monotonic() - self._report_t0
+        return (self.leg.step_count - self._report_steps0) / elapsed if elapsed > 0 else 0.0
+
+    def timing_summary(self) -> dict[str, object]:
+        """The deadline monitor's figures since the window start, as plain JSON types."""
+        c = self.monitor.counters()
+        period_s = self.period_ns / NS
+        window_s = time.monotonic() - self._report_t0
+        in_period = self.monitor.latency
+        samples = in_period.samples_s()
+        within_safe = int(np.count_nonzero(samples < SAFE_LATENCY_S))
+        periods = c.periods
+        steps = self.leg.step_count - self._report_steps0
+        return {
+            "node": self.get_fully_qualified_name(),
+            "pid": os.getpid(),
+            "mode": "lockstep" if self.lockstep else "realtime",
+            "executor": os.environ.get(ros_util.EXECUTOR_ENV, "single") or "single",
+            "placement": self.placement,
+            "period_s": period_s,
+            "deadline_s": self.monitor.deadline_s,
+            "safe_latency_s": SAFE_LATENCY_S,
+            "window_s": window_s,
+            "uptime_s": time.monotonic() - self._report_started,
+            "steps": steps,
+            "loop_rate_hz": self._report_rate_hz(),
+            "periods": periods,
+            "on_time": c.on_time,
+            "late": c.late,
+            "missing": c.missing,
+            "on_time_share": c.on_time / periods if periods else None,
+            "within_safe_latency_share": within_safe / periods if periods else None,
+            "longest_miss_streak": c.longest_streak,
+            "consecutive_misses": c.consecutive_misses,
+            # How often a fault-long streak (> report_streak_limit, by default
+            # max_consecutive_misses) began: the faults the loop would have latched had
+            # each been cleared at once.
+            "miss_streaks": self.monitor.streaks(),
+            "first_fault_long_after_s": (
+                None
+                if self.monitor.first_fault_streak_at is None
+                else self.monitor.first_fault_streak_at - self._report_t0
+            ),
+            "max_consecutive_misses": int(self.get_parameter("max_consecutive_misses").value),
+            "monitor_armed": periods > 0,
+            "window_miss_ratio": c.window_miss_ratio,
+            "status": self.monitor.status.value,
+            "fault_reason": self.fault_reason,
+            "faults": list(self._report_faults),
+            "zero_torque_periods": self.zero_torque_periods - self._report_zero0,
+            "rejected_commands": self.rejected,
+            "latency_capacity": in_period.capacity,
+            "latency_truncated": c.on_time + c.late > in_period.count,
+            # Commands answered before the next period (what the monitor counts).
+            "latency_in_period": _summary_dict(in_period.summary()),
+            # First answer to each state however late (the tail the monitor cannot see).
+            "latency_all_answers": _summary_dict(self._report_arrivals.summary()),
+            "answers": self._report_arrivals.count,
+            # Independent of the monitor's arming: first answers within the deadline (and
+            # within SAFE_LATENCY_S) per state published in the window.
+            "answered_within_deadline_share": _share_below(
+                self._report_arrivals, self.monitor.deadline_s, steps
+            ),
+            "answered_within_safe_share": _share_below(
+                self._report_arrivals, SAFE_LATENCY_S, steps
+            ),
+            "publish_interval": _summary_dict(self._report_intervals.summary()),
+            "overruns_1_5_period": int(
+                np.count_nonzero(self._report_intervals.samples_s() > 1.5 * period_s)
+            ),
+        }
+
+    def _write_timing_report(self, reason: str) -> dict[str, object]:
+        summary = self.timing_summary()
+        summary["written_on"] = reason
+        if self.report_path is not None:
+            self.report_path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.report_path.with_suffix(self.report_path.suffix + ".tmp")
+            tmp.write_text(json.dumps(summary, indent=2) + "\n")
+            tmp.replace(self.report_path)
+        return summary
+
+    def _on_timing_report(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        try:
+            summary = self._write_timing_report("request")
+        except OSError as exc:
+            res.success, res.message = False, f"cannot write {self.report_path}: {exc}"
+            return res
+        res.success, res.message = True, json.dumps(summary)
+        return res
+
+    def _apply_thread_placement(self) -> dict[str, object]:
+        """Apply the CPU-affinity and SCHED_FIFO parameters; log what could not be."""
+        cpus, prio, loop_cpus, loop_prio = self._placement_request
+        loop_tid = self._thread.native_id
+        placement: dict[str, object] = {
+            "cpu_affinity": sorted(cpus),
+            "rt_priority": prio,
+            "loop_cpu_affinity": sorted(loop_cpus),
+            "loop_rt_priority": loop_prio,
+            "errors": [],
+        }
+        errors: list[str] = placement["errors"]  # type: ignore[assignment]
+        for tid in _thread_ids():
+            is_loop = tid == loop_tid
+            errors += set_thread_placement(
+                tid, loop_cpus if is_loop else cpus, loop_prio if is_loop else prio
+            )
+        if errors:  # one line: the same refusal usually hits every thread
+            kinds: dict[str, int] = {}
+            for error in errors:
+                what = error.split(": ", 1)[-1]
+                kinds[what] = kinds.get(what, 0) + 1
+            self.get_logger().warning(
+                "thread placement not applied: "
+                + "; ".join(
+                    f"{what} ({n} thread{'s' if n > 1 else ''})" for what, n in kinds.items()
+                )
+            )
+        if cpus or loop_cpus or prio or loop_prio:
+            self.get_logger().info(
+                f"thread placement: process CPUs {sorted(cpus) or 'inherited'}, SCHED_FIFO "
+                f"{prio or 'off'}; loop thread CPUs {sorted(loop_cpus) or 'inherited'}, "
+                f"SCHED_FIFO {loop_prio or 'off'}" + (" (with errors)" if errors else "")
+            )
+        return placement
+
     # -- services and diagnostics ---------------------------------------------------------
 
     def _on_reset(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         with self._plant_lock:
+            # Simulated time goes on across a reset: nodes refuse time running backwards.
+            self._t_offset_ns += self.leg.step_count * self.period_ns
             self.leg.reset(self.q0, np.zeros(len(self.names)))
         res.success, res.message = True, "plant reset to the initial posture"
         return res
 
+    def _rearm(self) -> None:
+        """Start watching deadlines afresh: armed after the next answered streak."""
+        self._armed = False
+        self._streak = 0  # periods answered in a row before the watch is armed
+        self._first_answer: float | None = None
+
     def _on_clear_fault(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         reason = self.fault_reason
+        self._rearm()
         self.monitor.reset()
+        self._reset_timing_report()  # the report's window starts with the monitor's
         self.fault_reason = ""
         res.success = True
         res.message = f"cleared: {reason}" if reason else "no fault"
@@ -338,6 +711,16 @@ class SimJointDriver(Node):
             level, message = ros_util.ERROR, self.fault_reason
         elif self.missing or self.rejected or c.window_miss_ratio > 0:
             level, message = ros_util.WARN, "commands missing, late or rejected"
+        elif not self.lockstep and c.periods == 0 and self._report_arrivals.count > 0:
+            # Reporting only: the monitor arms once the loop has closed, so a loop that
+            # never answers in time is not watched at all (docs/LOOP_TIMING.md).
+            level, message = (
+                ros_util.WARN,
+                (
+                    f"deadline monitor not armed: {self._report_arrivals.count} commands "
+                    "arrived, none within its period"
+                ),
+            )
         values: dict[str, object] = {
             "mode": "lockstep" if self.lockstep else "realtime",
             "sim_time_s": f"{self.leg.t_s:.3f}",
@@ -351,12 +734,23 @@ class SimJointDriver(Node):
             "last_limit_event": self.last_event,
         }
         if lat is not None:
-            values.update(latency_p50_ms=f"{lat.p50_s * 1e3:.3f}",
-                          latency_p99_ms=f"{lat.p99_s * 1e3:.3f}",
-                          latency_max_ms=f"{lat.max_s * 1e3:.3f}")
+            values.update(
+                latency_p50_ms=f"{lat.p50_s * 1e3:.3f}",
+                latency_p99_ms=f"{lat.p99_s * 1e3:.3f}",
+                latency_max_ms=f"{lat.max_s * 1e3:.3f}",
+            )
+        if not self.lockstep:
+            values.update(
+                latency_p999_ms=f"{lat.p999_s * 1e3:.3f}" if lat else "",
+                periods=c.periods,
+                on_time_share=f"{c.on_time / c.periods:.5f}" if c.periods else "",
+                longest_miss_streak=c.longest_streak,
+                loop_rate_hz=f"{self._report_rate_hz():.1f}",
+            )
         stamp = ros_util.to_stamp(self._now_ns())
-        self.diag_pub.publish(ros_util.diagnostic(self, "exo_sim: sim_joint_driver", level,
-                                                  message, values, stamp))
+        self.diag_pub.publish(
+            ros_util.diagnostic(self, "exo_sim: sim_joint_driver", level, message, values, stamp)
+        )
 
     def close(self) -> None:
         """Stop the loop thread."""
@@ -364,6 +758,135 @@ class SimJointDriver(Node):
         with self._cond:
             self._cond.notify_all()
         self._thread.join(timeout=2.0)
+        if self.report_path is not None:
+            try:
+                self._write_timing_report("shutdown")
+            except OSError as exc:
+                self.get_logger().error(f"cannot write the timing report: {exc}")
+
+
+class _StreakCountingMonitor(DeadlineMonitor):
+    """A DeadlineMonitor that also counts miss streaks by length (timing report only).
+
+    The rules and the status are DeadlineMonitor's; the counts tell how often a streak
+    longer than `streak_limit` began (by default the monitor's own max_consecutive_misses:
+    how often the loop would have faulted had each fault been cleared at once), and when
+    the first one began.
+    """
+
+    #: Upper bounds of the streak-length bins: 1, 2-5, 6-20, 21-100, longer.
+    BINS = (1, 5, 20, 100)
+
+    def __init__(self, *args: Any, streak_limit: int = 0, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        own = int(args[1] if len(args) > 1 else kwargs["max_consecutive_misses"])
+        self.streak_limit = streak_limit or own
+        self._reset_streaks()
+
+    def _reset_streaks(self) -> None:
+        self.streak_bins = [0] * (len(self.BINS) + 1)
+        self.fault_streaks = 0
+        self.first_fault_streak_at: float | None = None  # time.monotonic()
+        self._run = 0
+
+    def record(self, latency_s: float | None) -> DeadlineStatus:
+        status = super().record(latency_s)
+        run = self._streak  # the base class's current streak (no allocation per period)
+        if run == self.streak_limit + 1:
+            self.fault_streaks += 1
+            if self.first_fault_streak_at is None:
+                self.first_fault_streak_at = time.monotonic()
+        if run == 0 and self._run > 0:
+            index = next((i for i, b in enumerate(self.BINS) if self._run <= b), len(self.BINS))
+            self.streak_bins[index] += 1
+        self._run = run
+        return status
+
+    def streaks(self) -> dict[str, int]:
+        """Finished (and the ongoing) miss streaks by length, and how many were too long."""
+        bins = list(self.streak_bins)
+        if self._run > 0:
+            index = next((i for i, b in enumerate(self.BINS) if self._run <= b), len(self.BINS))
+            bins[index] += 1
+        labels = ("1", "2-5", "6-20", "21-100", ">100")
+        return {
+            "fault_long": self.fault_streaks,
+            "limit": self.streak_limit,
+            **{f"len_{k}": v for k, v in zip(labels, bins, strict=True)},
+        }
+
+    def reset(self) -> None:
+        super().reset()
+        self._reset_streaks()
+
+
+def _summary_dict(summary: LatencySummary | None) -> dict[str, float | int] | None:
+    """A LatencySummary in ms for the JSON report."""
+    if summary is None:
+        return None
+    return {
+        "n": summary.n_samples,
+        "p50_ms": summary.p50_s * 1e3,
+        "p99_ms": summary.p99_s * 1e3,
+        "p999_ms": summary.p999_s * 1e3,
+        "max_ms": summary.max_s * 1e3,
+    }
+
+
+def _share_below(stats: LatencyStats, bound_s: float, total: int) -> float | None:
+    """Share of `total` that the samples below `bound_s` make (None if total is 0)."""
+    if total <= 0:
+        return None
+    return int(np.count_nonzero(stats.samples_s() < bound_s)) / total
+
+
+def parse_cpu_list(text: str) -> set[int]:
+    """A taskset-style CPU list ('0', '0-1', '0,2-3'); empty for ''.
+
+    Raises:
+        ValueError: On a malformed list.
+    """
+    cpus: set[int] = set()
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        lo, sep, hi = part.partition("-")
+        try:
+            first, last = int(lo), int(hi) if sep else int(lo)
+        except ValueError:
+            raise ValueError(f"bad CPU list {text!r} (expected e.g. '0', '0-1', '0,2')") from None
+        if first < 0 or last < first:
+            raise ValueError(f"bad CPU range {part!r} in {text!r}")
+        cpus.update(range(first, last + 1))
+    return cpus
+
+
+def _thread_ids() -> list[int]:
+    """Kernel thread ids of this process (Linux /proc; just this thread elsewhere)."""
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError:
+        return [threading.get_native_id()]
+
+
+def set_thread_placement(tid: int, cpus: set[int], rt_priority: int) -> list[str]:
+    """Pin one thread to `cpus` (if any) and make it SCHED_FIFO `rt_priority` (if > 0).
+
+    Returns:
+        What could not be applied (not permitted, CPU absent, no such thread), one line each.
+    """
+    errors = []
+    if cpus:
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError as exc:
+            errors.append(f"thread {tid}: affinity {sorted(cpus)}: {exc.strerror}")
+    if rt_priority > 0:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(rt_priority))
+        except OSError as exc:
+            errors.append(f"thread {tid}: SCHED_FIFO {rt_priority}: {exc.strerror}")
+    return errors
 
 
 def _sleep_until(t_monotonic: float) -> None:
