@@ -11,8 +11,11 @@
   - UDPv4 restricted to 127.0.0.1 by interfaceWhiteList; maxInitialPeersRange 32 so that
     the unicast discovery to 127.0.0.1 reaches participants beyond the first few (without
     it, a pair of nodes started after five other processes heard nothing).
-  - metatraffic/default unicast locators and the initial peer all 127.0.0.1, and an empty
-    multicast locator list: discovery is unicast on loopback only.
+  - metatraffic unicast locator and the initial peer 127.0.0.1, and an empty multicast
+    locator list: discovery is unicast on loopback only. No default unicast locator is
+    set, so user data gets one locator per user transport: shared memory between the
+    nodes of this machine, UDPv4 on 127.0.0.1 only as the fallback (listing only a UDPv4
+    default locator sent every sample through a socket).
   With ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET the rmw would add a multicast peer, and at
   LOCALHOST it adds its own unrestricted UDPv4 transport; SYSTEM_DEFAULT leaves this
   profile alone. To deploy across machines use network.env instead (README).
@@ -57,13 +60,6 @@
             </locator>
           </initialPeersList>
         </builtin>
-        <defaultUnicastLocatorList>
-          <locator>
-            <udpv4>
-              <address>127.0.0.1</address>
-            </udpv4>
-          </locator>
-        </defaultUnicastLocatorList>
       </rtps>
     </participant>
   </profiles>

@@ -7,7 +7,8 @@ sim_joint_driver:
     command_timeout_s: 0.01        # a command older than this is dropped to zero torque
     initial_position_deg: [0.0, 0.0, 0.0]
     lockstep_command_wait_s: 2.0   # lockstep: wall time before a zero-torque period
-    deadline_s: 0.001              # realtime: a command must answer its state within this
+    deadline_s: 0.0005             # realtime: a command must answer its state within 0.5 ms (PAPER_NOTES)
+    arm_timeout_s: 2.0             # realtime: not armed 2 s after the first command is a fault
     max_consecutive_misses: 5      # realtime: safety fault after this many misses in a row
     max_miss_ratio: 0.01           # realtime: WARN above this share of misses (1000 periods)
     arm_after_periods: 200         # realtime: deadlines watched once 200 periods answered in a row
