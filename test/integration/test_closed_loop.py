@@ -109,6 +109,7 @@ def test_loop_is_lockstep(paper_run: dict[str, Any]) -> None:
     assert np.all(np.diff(stamps) == 1_000_000)
     # While both topics were recorded (the recorder subscribes to them one after the
     # other), every state was answered by exactly the command computed from it.
-    first, last = min(data["cmd"]), max(data["cmd"])
+    first = max(min(data["cmd"]), int(stamps[0]))
+    last = min(max(data["cmd"]), int(stamps[-1]))
     window = {int(s) for s in stamps if first <= s <= last}
     assert window == {s for s in data["cmd"] if first <= s <= last}

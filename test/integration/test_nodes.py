@@ -60,7 +60,7 @@ NODES = {
     ),
 }
 #: Command-line tools: started with --help, must exit 0.
-TOOLS = {("exo_control", "bringup"), ("exo_control", "analyze")}
+TOOLS = {("exo_control", "bringup"), ("exo_control", "analyze"), ("exo_control", "bag_recover")}
 
 
 def test_every_console_script_is_covered() -> None:
@@ -69,7 +69,9 @@ def test_every_console_script_is_covered() -> None:
         for pkg in ("exo_control", "exo_sim", "exo_drivers")
         for exe in console_scripts(pkg)
     }
-    covered = set(NODES) | TOOLS | {("exo_control", "bag_recorder")}
+    # bag_recorder, bag_replay: test_recording.py; composed_loop: bench/loop_timing.py.
+    others = {("exo_control", e) for e in ("bag_recorder", "bag_replay", "composed_loop")}
+    covered = set(NODES) | TOOLS | others
     assert documented == covered
 
 
@@ -175,20 +177,32 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
     names = ["hip", "knee", "ankle"]
     bad = [
         (names, [1.0, math.nan, 0.0], "is nan"),
-        (names[:2], [1.0, 0.0], "2 names"),
+        (names[:2], [1.0, 0.0], "missing joint names"),
         (["hip", "knee", "toe"], [0.0, 0.0, 0.0], "toe"),
-        (names, [1.0, 2.0], "effort"),
+        (names, [1.0, 2.0], "2 efforts"),
     ]
-    for joint_names, effort, _ in bad:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    diags: list[Any] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+
+    def last_rejection() -> str:
+        for array in reversed(diags):
+            for status in array.status:
+                if "sim_joint_driver" in status.name:
+                    return {kv.key: kv.value for kv in status.values}.get("last_rejection", "")
+        return ""
+
+    for joint_names, effort, reason in bad:
         pub.publish(JointTorqueCommand(state_stamp=stamp, name=joint_names, effort=effort))
+        wait_until(
+            lambda r=reason: r in last_rejection(),
+            10.0,
+            f"the rejection '{reason}'",
+            probe.spin,
+            group.check_alive,
+        )
     proc = group.processes[0]
-    wait_until(
-        lambda: proc.streamer.tail(50).count("rejected torque command") >= 1,
-        10.0,
-        "the rejection log",
-        probe.spin,
-        group.check_alive,
-    )
     # None of them advanced simulated time: the state is still the first one.
     probe.spin(0.2)
     assert all(ros_util.stamp_ns(s.header.stamp) == ros_util.stamp_ns(stamp) for s in states)
@@ -214,5 +228,4 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
     )
     assert ros_util.stamp_ns(after.header.stamp) - ros_util.stamp_ns(stamp) == 1_000_000
     assert list(after.effort) == pytest.approx([60.0, -1.0, 0.5])
-    log = proc.streamer.tail(200)
-    assert "is nan" in log
+    assert "rejected torque command" in proc.streamer.tail(200)  # and logged with the reason
