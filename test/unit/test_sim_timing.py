@@ -213,3 +213,22 @@ def test_lockstep_clock_sec_nanosec_and_reset() -> None:
 def test_lockstep_clock_rejects_bad_periods(period_s: float) -> None:
     with pytest.raises(SimConfigError):
         LockstepClock.from_period_s(period_s)
+
+
+def test_latency_summary_of_the_most_recent_samples() -> None:
+    import numpy as np
+
+    from exo_sim.timing import LatencyStats
+
+    rng = np.random.default_rng(7)
+    samples = rng.exponential(1e-3, size=2500)
+    stats = LatencyStats(1000)
+    for x in samples:
+        stats.add(float(x))
+    for last in (1, 10, 999, 1000, 5000):
+        kept = samples[-min(last, 1000) :]
+        got = stats.summary(last=last)
+        assert got is not None and got.n_samples == kept.size
+        assert got.p50_s == np.percentile(kept, 50.0)
+        assert got.p99_s == np.percentile(kept, 99.0)
+        assert got.max_s == kept.max()

@@ -53,6 +53,8 @@ from exo_sim.plant import (
 from exo_sim.timing import DeadlineMonitor, DeadlineStatus, LatencyStats, LatencySummary
 
 NS = 1_000_000_000
+#: Latency samples the once-a-second diagnostic summarises (2 s at 1 kHz).
+DIAG_LATENCY_SAMPLES = 2000
 #: Wall time between republications of a state nobody answered yet (lockstep start-up).
 LOCKSTEP_REPUBLISH_S = 0.1
 #: Latency bound under which the loop is safe with the paper's gains (PAPER_NOTES.md), s;
@@ -704,7 +706,9 @@ class SimJointDriver(Node):
 
     def _diagnose(self) -> None:
         c = self.monitor.counters()
-        lat = self.monitor.latency.summary()
+        # The last DIAG_LATENCY_SAMPLES only: sorting the whole buffer (up to 1e5 samples)
+        # once a second held the GIL for ~2 ms (docs/LOOP_TIMING.md).
+        lat = self.monitor.latency.summary(last=DIAG_LATENCY_SAMPLES)
         level = ros_util.OK
         message = "running"
         if self.fault_reason:

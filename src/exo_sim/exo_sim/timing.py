@@ -110,13 +110,22 @@ class LatencyStats:
             return self._buf_s[: self._count].copy()
         return np.concatenate((self._buf_s[self._next :], self._buf_s[: self._next]))
 
-    def summary(self) -> LatencySummary | None:
-        """Return p50, p99, p99.9 and max over the kept samples, or None if empty."""
+    def summary(self, last: int | None = None) -> LatencySummary | None:
+        """Return p50, p99, p99.9 and max over the kept samples, or None if empty.
+
+        Args:
+            last: Only the `last` most recent samples (a cheap view for a periodic
+                diagnostic); None: every kept sample.
+        """
         if self._count == 0:
             return None
-        window = self._buf_s[: self._count]
+        n = self._count if last is None else max(1, min(int(last), self._count))
+        if n == self._count:
+            window = self._buf_s[: self._count]
+        else:
+            window = self._buf_s[(self._next - n + np.arange(n)) % self._capacity]
         p50, p99, p999 = np.percentile(window, (50.0, 99.0, 99.9)).tolist()
-        return LatencySummary(self._count, p50, p99, p999, float(window.max()))
+        return LatencySummary(n, p50, p99, p999, float(window.max()))
 
     def clear(self) -> None:
         """Drop every sample."""
