@@ -17,10 +17,6 @@ pytestmark = pytest.mark.integration
 IDLE, HOLD, STEP_TEST, WALK, FAULT = range(5)
 
 
-def call(probe: Any, mode: int, scenario: str = "") -> Any:
-    return probe.call_set_mode(mode, scenario)
-
-
 def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
     from sensor_msgs.msg import JointState
 
@@ -40,7 +36,7 @@ def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
         probe.spin,
         group.check_alive,
     )
-    assert not call(probe, HOLD).success  # no joint state yet: nothing to hold
+    assert not probe.call_set_mode(HOLD).success  # no joint state yet: nothing to hold
 
     t_ns = [0]
 
@@ -56,10 +52,10 @@ def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
     wait_until(lambda: bool(refs), 10.0, "a reference", probe.spin, group.check_alive)
     assert len(refs[-1].name) == 0  # IDLE streams "no reference"
 
-    refused = call(probe, STEP_TEST, "paper_step")
+    refused = probe.call_set_mode(STEP_TEST, "paper_step")
     assert not refused.success and refused.current_mode == IDLE
-    assert not call(probe, 9).success  # unknown mode
-    held = call(probe, HOLD)
+    assert not probe.call_set_mode(9).success  # unknown mode
+    held = probe.call_set_mode(HOLD)
     assert held.success and held.previous_mode == IDLE and held.current_mode == HOLD
     count = len(refs)
     publish([0.1, -0.2, 0.05])
@@ -68,10 +64,10 @@ def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
     # HOLD holds the measured posture, in the robot's joint order whatever the state's.
     assert list(ref.name) == ["hip", "knee", "ankle"]
     assert ref.position == pytest.approx([0.1, -0.2, 0.05])
-    assert not call(probe, STEP_TEST, "no_such_scenario").success
-    assert call(probe, FAULT).current_mode == FAULT
-    assert not call(probe, HOLD).success  # FAULT is left only to IDLE
-    assert call(probe, IDLE).current_mode == IDLE
+    assert not probe.call_set_mode(STEP_TEST, "no_such_scenario").success
+    assert probe.call_set_mode(FAULT).current_mode == FAULT
+    assert not probe.call_set_mode(HOLD).success  # FAULT is left only to IDLE
+    assert probe.call_set_mode(IDLE).current_mode == IDLE
 
 
 @pytest.fixture(scope="module")

@@ -76,8 +76,12 @@ def strip_global_node_remap(argv: Sequence[str]) -> tuple[list[str], list[str]]:
             in_ros_args = True
         elif arg == "--":
             in_ros_args = False
-        elif (in_ros_args and arg in ("-r", "--remap") and i + 1 < len(args)
-              and args[i + 1].startswith("__node:=")):
+        elif (
+            in_ros_args
+            and arg in ("-r", "--remap")
+            and i + 1 < len(args)
+            and args[i + 1].startswith("__node:=")
+        ):
             dropped.append(args[i + 1])
             i += 2
             continue
@@ -117,11 +121,15 @@ def main(args: list[str] | None = None) -> int:
             executor.add_node(node)
         logger = nodes[0].get_logger()
         if dropped:
-            logger.info(f"composed_loop: ignored {dropped}: each node keeps its own name "
-                        "(rename one with -r <node>:__node:=<name>)")
+            logger.info(
+                f"composed_loop: ignored {dropped}: each node keeps its own name "
+                "(rename one with -r <node>:__node:=<name>)"
+            )
         gc_mode = ros_util.tune_gc_from_env()
-        logger.info(f"composed_loop: {', '.join(n.get_name() for n in nodes)} in one process "
-                    f"on the {name} executor (gc {gc_mode})")
+        logger.info(
+            f"composed_loop: {', '.join(n.get_name() for n in nodes)} in one process "
+            f"on the {name} executor (gc {gc_mode})"
+        )
         ros_util.spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -129,11 +137,7 @@ def main(args: list[str] | None = None) -> int:
         print(f"composed_loop: error: {exc}", file=sys.stderr)
         code = 2
     finally:
-        for node in reversed(nodes):
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
-            node.destroy_node()
+        ros_util.close_nodes(nodes)
         rclpy.try_shutdown()
     return code
 

@@ -240,10 +240,15 @@ def run_node(
         print(f"{getattr(factory, '__name__', 'node')}: error: {exc}", file=sys.stderr)
         code = 2
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
-            node.destroy_node()
+        close_nodes([node] if node is not None else [])
         rclpy.try_shutdown()
     return code
+
+
+def close_nodes(nodes: list[Node]) -> None:
+    """Stop each node's own threads (its `close()`, if any) and destroy it, last first."""
+    for node in reversed(nodes):
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+        node.destroy_node()
