@@ -9,13 +9,15 @@ nodes:
     executable: sim_joint_driver
     params: [params/sim_joint_driver.yaml]
     inputs: [robot_file, control_mode]
+    gated: true
     publishes: [/exo/joint_states]
     subscribes: [/exo/joint_torque_command]
+    services: [/exo/driver/gate]
   - name: trajectory_supervisor
     package: exo_control
     executable: trajectory_supervisor
     params: [params/trajectory_supervisor.yaml]
-    inputs: [robot_file]
+    inputs: [robot_file, control_mode]
     publishes: [/exo/joint_reference, /exo/supervisor_state]
     subscribes: [/exo/joint_states]
     services: [/exo/set_mode]

@@ -12,7 +12,9 @@ nodes:
     params: [params/sim_joint_driver.yaml, params/trajectory_supervisor.yaml,
              params/impedance_controller.yaml]
     inputs: [robot_file, control_mode]
+    gated: true
     publishes: [/exo/joint_states, /exo/joint_reference, /exo/supervisor_state,
                 /exo/joint_torque_command]
     subscribes: [/exo/joint_states, /exo/joint_reference, /exo/joint_torque_command]
-    services: [/exo/set_mode, /exo/driver/reset, /exo/driver/clear_fault]
+    services: [/exo/set_mode, /exo/driver/reset, /exo/driver/clear_fault,
+               /exo/driver/gate]

@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GaitPhase.msg"
   "msg/SupervisorState.msg"
   "srv/SetMode.srv"
+  "srv/TopicStatus.srv"
   DEPENDENCIES builtin_interfaces std_msgs sensor_msgs
 )
 

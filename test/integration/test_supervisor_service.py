@@ -28,7 +28,9 @@ def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
     node = probe.node
     refs: list[Any] = []
     node.create_subscription(JointReference, "/exo/joint_reference", refs.append, ros_util.LOOP_QOS)
-    pub = node.create_publisher(JointState, "/exo/joint_states", ros_util.LOOP_PUB_QOS)
+    pub = node.create_publisher(
+        JointState, "/exo/joint_states", ros_util.loop_pub_qos(lockstep=True)
+    )
     wait_until(
         lambda: not probe.missing(spec) and pub.get_subscription_count() > 0,
         60.0,

@@ -7,6 +7,17 @@ prefixes, optionally records a bag, plays a scenario through `/exo/set_mode`, an
 Ctrl-C or error stops every process (SIGINT, then SIGTERM, then SIGKILL) and reports
 the exit codes. The main job of README runs this, then the bag analysis.
 
+Start gate (docs/RECORDING.md). The recorder starts first; the graph's joint driver
+(`gated: true` in the graph file) starts with `start_gated:=true`, so it publishes
+nothing and integrates no period until `/exo/driver/gate` opens. The bringup opens it
+only once every publisher of every recorded topic reports (`~/topic_status`) as many
+matched subscriptions as the graph has subscribers, the recorder among them, and the
+recorder reports every publisher matched. At the end it closes the gate, waits until
+the loop is quiet and the recorder has received what each publisher says it sent, and
+only then stops the recorder. A run whose recording lacks anything (a sequence gap, a
+loss the middleware reported, a late start, fewer messages than were published) fails
+with one line per topic.
+
     ros2 run exo_control bringup --robot config/robots/sle_paper.yaml \
         --scenario config/scenarios/paper_step.yaml --name demo
 """
@@ -24,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from exo_control import dds_env
+from exo_control import dds_env, interfaces
 from exo_control.errors import ConfigError
 from exo_control.process_group import BringupError, NodeSpec, ProcessGroup, wait_until
 
@@ -33,18 +44,16 @@ READY_TIMEOUT_S = 60.0
 #: Graph time a WALK scenario without a cycle count runs when no --duration is given, s.
 DEFAULT_WALK_S = 10.0
 #: Topics the recorder takes by default: everything the graph publishes.
-DEFAULT_RECORD_TOPICS = (
-    "/exo/joint_states",
-    "/exo/joint_reference",
-    "/exo/joint_torque_command",
-    "/exo/supervisor_state",
-    "/exo/cable_tensions",
-    "/exo/footplate/left",
-    "/exo/footplate/right",
-    "/exo/gait_phase",
-    "/diagnostics",
-    "/clock",
-)
+DEFAULT_RECORD_TOPICS = tuple(interfaces.GRAPH_TOPICS)
+#: The joint driver's start gate (std_srvs/SetBool) and the parameter that closes it at start.
+GATE_SERVICE = "/exo/driver/gate"
+GATE_PARAMETER = "start_gated"
+#: File the bringup writes into the bag directory: the publishers' own counts at the end.
+PUBLISHER_COUNTS_FILE = "publisher_counts.yaml"
+#: Wall time the end of a run may take to settle (loop quiet, recorder caught up), s.
+SETTLE_TIMEOUT_S = 60.0
+#: Interval between two looks at the publishers' counts while waiting for quiet, s.
+QUIET_POLL_S = 0.2
 #: Mode names of exo_msgs/SupervisorState (MODE_*), by value.
 MODE_IDLE, MODE_HOLD, MODE_STEP_TEST, MODE_WALK, MODE_FAULT = range(5)
 MODE_NAMES = {"idle": 0, "hold": 1, "step_test": 2, "walk": 3, "fault": 4}
@@ -66,6 +75,8 @@ class NodeTemplate:
     """Nodes a process hosts when it is not the one node `name` (a composed process:
     graphs/sim_composed.yaml). The bringup waits for each of them, and looks for
     `publishes`, `subscribes` and `services` on any of them. Empty: the node `name`."""
+    gated: bool = False
+    """The process hosts the joint driver whose start gate the bringup holds."""
 
 
 @dataclass(frozen=True)
@@ -138,6 +149,7 @@ def load_graph(path: Path) -> Graph:
                             "node_names",
                         )
                     },
+                    gated=bool(entry.get("gated", False)),
                 )
             )
         except KeyError as exc:
@@ -202,6 +214,7 @@ class GraphProbe:
         self.node.create_subscription(SupervisorState, "/exo/supervisor_state", self._on_state, qos)
         self._set_mode = self.node.create_client(SetMode, "/exo/set_mode")
         self._SetMode = SetMode
+        self._clients: dict[str, Any] = {}
 
     def _on_state(self, msg: Any) -> None:
         self.last_state = msg
@@ -250,6 +263,62 @@ class GraphProbe:
             raise BringupError(f"/exo/set_mode gave no response to mode {mode}")
         return response
 
+    def _call(self, srv_type: Any, name: str, request: Any, timeout_s: float) -> Any:
+        """Call service `name` and return its response.
+
+        Raises:
+            BringupError: no such service, or no answer within `timeout_s`.
+        """
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.node.create_client(srv_type, name)
+        wait_until(client.service_is_ready, timeout_s, f"service {name}", self.spin)
+        future = client.call_async(request)
+        wait_until(future.done, timeout_s, f"the answer of {name}", self.spin)
+        response = future.result()
+        if response is None:
+            raise BringupError(f"{name} gave no response")
+        return response
+
+    def topic_status(self, node_name: str, timeout_s: float = 10.0) -> dict[str, Any]:
+        """What `/<node_name>/topic_status` reports, by topic.
+
+        Returns:
+            `{"pub": {topic: (matched subscriptions, published)}, "sub": {topic: (matched
+            publishers, received)}}`.
+        """
+        from exo_msgs.srv import TopicStatus
+
+        res = self._call(
+            TopicStatus, f"/{node_name}/topic_status", TopicStatus.Request(), timeout_s
+        )
+        return {
+            "pub": {
+                t: (int(m), int(n))
+                for t, m, n in zip(
+                    res.publisher_topics, res.matched_subscriptions, res.published, strict=False
+                )
+            },
+            "sub": {
+                t: (int(m), int(n))
+                for t, m, n in zip(
+                    res.subscription_topics, res.matched_publishers, res.received, strict=False
+                )
+            },
+        }
+
+    def set_gate(self, open_: bool, timeout_s: float = 10.0) -> None:
+        """Open or close the joint driver's start gate.
+
+        Raises:
+            BringupError: no gate service, no answer, or the driver refused.
+        """
+        from std_srvs.srv import SetBool
+
+        res = self._call(SetBool, GATE_SERVICE, SetBool.Request(data=open_), timeout_s)
+        if not res.success:
+            raise BringupError(f"{GATE_SERVICE} refused: {res.message}")
+
     def set_mode(self, mode: int, scenario: str = "", timeout_s: float = 10.0) -> Any:
         """Call /exo/set_mode and return the response.
 
@@ -286,6 +355,13 @@ class Bringup:
         self.bag_path: Path | None = None
         #: Nodes hosted by each process that hosts several (graph `node_names`).
         self.node_names: dict[str, tuple[str, ...]] = {}
+        #: The start gate was opened (the run moved).
+        self.released = False
+        #: Per recorded topic, what its publishers said they published at the end.
+        self.published: dict[str, int] = {}
+        #: What the recording lacks, one line per topic (empty: complete); set by stop().
+        self.recording_problems: list[str] = []
+        self._specs: list[NodeSpec] = []
 
     def inputs(self) -> dict[str, str]:
         """Values for the graph's `inputs`."""
@@ -294,22 +370,24 @@ class Bringup:
             values["scenario_file"] = str(self.scenario_file)
         return values
 
+    @property
+    def recording(self) -> bool:
+        """True when this run records a bag."""
+        return self.options.record and self.run_dir is not None
+
     def start(self) -> None:
-        """Start every node and the recorder; return when all are up and connected."""
+        """Start the recorder and every node; return once all are connected and released.
+
+        With recording, the recorder comes first and the driver's start gate opens only
+        once every recorded publisher has matched it (module docstring).
+        """
         # The probe joins the same DDS domain with the same profile as the nodes.
         dds_env.apply_to_current_process(self.options.dds_profile, self.options.domain_id)
         self.probe = GraphProbe()
         self.node_names = {n.name: n.node_names for n in self.graph.nodes if n.node_names}
-        specs = self.graph.specs(self.inputs(), self.config)
-        for spec in specs:
-            extra: dict[str, str] = {}
-            for name in (*self.node_names.get(spec.name, ()), spec.name):
-                extra.update(self.options.extra_parameters.get(name, {}))
-            if extra:
-                spec = NodeSpec(**{**spec.__dict__, "parameters": {**spec.parameters, **extra}})
-            self.group.start(spec)
-        self.wait_ready(specs)
-        if self.options.record and self.run_dir is not None:
+        gated = {n.name for n in self.graph.nodes if n.gated}
+        if self.recording:
+            assert self.run_dir is not None
             self.bag_path = self.run_dir / "bag"
             recorder = NodeSpec(
                 name="bag_recorder",
@@ -319,11 +397,31 @@ class Bringup:
                     "output": str(self.bag_path),
                     "topics": "[" + ",".join(self.options.record_topics) + "]",
                 },
-                services=("/exo/recorder/stop",),
+                services=("/exo/recorder/stop", "/bag_recorder/topic_status"),
             )
             self.group.start(recorder)
             self.wait_ready([recorder])
-            self._wait_recorder_connected(specs)
+        specs = self.graph.specs(self.inputs(), self.config)
+        for i, spec in enumerate(specs):
+            extra: dict[str, str] = {GATE_PARAMETER: "true"} if spec.name in gated else {}
+            for name in (*self.node_names.get(spec.name, ()), spec.name):
+                extra.update(self.options.extra_parameters.get(name, {}))
+            if extra:
+                spec = specs[i] = NodeSpec(
+                    **{**spec.__dict__, "parameters": {**spec.parameters, **extra}}
+                )
+            self.group.start(spec)
+        self._specs = specs
+        self.wait_ready(specs)
+        if self.recording:
+            self._wait_recorder_matched(specs)
+        if gated:
+            self.probe.set_gate(True)
+            self.released = True
+
+    def hosted(self, spec: NodeSpec) -> tuple[str, ...]:
+        """The ROS node names a process hosts."""
+        return self.node_names.get(spec.name, ()) or (spec.name,)
 
     def wait_ready(self, specs: Sequence[NodeSpec]) -> None:
         """Wait until each node is in the graph with its topics and services.
@@ -352,23 +450,116 @@ class Bringup:
                 )
             probe.spin(0.05)
 
-    def _wait_recorder_connected(self, specs: Sequence[NodeSpec]) -> None:
-        """The recorder subscribes to topics as they appear; wait for the graph's."""
+    def _unmatched(self, specs: Sequence[NodeSpec]) -> list[str]:
+        """Recorded topics whose writers or the recorder's readers are not matched yet."""
         assert self.probe is not None
-        node = self.probe.node
-        wanted = {t for s in specs for t in s.publishes if t in self.options.record_topics}
+        probe, node = self.probe, self.probe.node
+        recorded = set(self.options.record_topics)
+        gaps = []
+        for spec in specs:
+            for name in self.hosted(spec):
+                for topic, (matched, _) in probe.topic_status(name)["pub"].items():
+                    if topic not in recorded:
+                        continue
+                    want = node.count_subscribers(topic)
+                    if matched < want:
+                        gaps.append(f"{name} {topic}: {matched} of {want} subscribers matched")
+        pubs = probe.topic_status("bag_recorder")["sub"]
+        for topic in sorted(recorded & set(pubs)):
+            matched, want = pubs[topic][0], node.count_publishers(topic)
+            if matched < want:
+                gaps.append(f"bag_recorder {topic}: {matched} of {want} publishers matched")
+        return gaps
 
-        def connected() -> bool:
-            subs = {t for t, _ in node.get_subscriber_names_and_types_by_node("bag_recorder", "/")}
-            return wanted <= subs
+    def _wait_recorder_matched(self, specs: Sequence[NodeSpec]) -> None:
+        """Wait until every recorded publisher and the recorder have matched each other."""
+        assert self.probe is not None
+        deadline = time.monotonic() + self.options.ready_timeout_s
+        while gaps := self._unmatched(specs):
+            self.group.check_alive()
+            if time.monotonic() > deadline:
+                raise BringupError(
+                    "the recorder is not connected to every publisher within "
+                    f"{self.options.ready_timeout_s:.0f} s: {'; '.join(gaps)}"
+                )
+            self.probe.spin(0.05)
+
+    def _published(self) -> dict[str, int]:
+        """Messages published per recorded topic, summed over the graph's nodes."""
+        assert self.probe is not None
+        recorded = set(self.options.record_topics)
+        totals: dict[str, int] = {}
+        for spec in self._specs:
+            for name in self.hosted(spec):
+                for topic, (_, count) in self.probe.topic_status(name)["pub"].items():
+                    if topic in recorded:
+                        totals[topic] = totals.get(topic, 0) + count
+        return totals
+
+    def _settle_recording(self) -> None:
+        """End of a recorded run: close the gate, wait for quiet, let the recorder catch up."""
+        assert self.probe is not None
+        probe = self.probe
+        probe.set_gate(False)
+        loop = {
+            t
+            for t, info in interfaces.GRAPH_TOPICS.items()
+            if info.delivery is not interfaces.Delivery.EVENTS
+        }
+        deadline = time.monotonic() + SETTLE_TIMEOUT_S
+        before = self._published()
+        while True:  # quiet: two looks QUIET_POLL_S apart see the same loop counts
+            t_next = time.monotonic() + QUIET_POLL_S
+            while time.monotonic() < t_next:
+                probe.spin(0.02)
+            now = self._published()
+            if all(now.get(t) == before.get(t) for t in loop):
+                break
+            if time.monotonic() > deadline:
+                raise BringupError("the loop did not go quiet after the gate closed")
+            before = now
+        self.published = now
+
+        def caught_up() -> bool:
+            got = probe.topic_status("bag_recorder")["sub"]
+            return all(got.get(t, (0, 0))[1] >= n for t, n in self.published.items())
 
         wait_until(
-            connected,
-            self.options.ready_timeout_s,
-            f"the recorder to subscribe to {sorted(wanted)}",
-            self.probe.spin,
+            caught_up,
+            SETTLE_TIMEOUT_S,
+            "the recorder to receive what was published",
+            probe.spin,
             self.group.check_alive,
         )
+
+    def verify_recording(self) -> list[str]:
+        """What the closed bag lacks against its start and the publishers' counts.
+
+        Writes `publisher_counts.yaml` into the bag directory and returns one line per
+        problem (empty: complete, from the first sample).
+        """
+        from exo_control.recording import SUMMARY_FILE, count_problems
+
+        assert self.bag_path is not None
+        summary_path = self.bag_path / SUMMARY_FILE
+        try:
+            summary = yaml.safe_load(summary_path.read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            return [f"no recording summary ({summary_path}: {exc})"]
+        problems = list(summary.get("problems", [])) + list(summary.get("late_start", []))
+        if self.published:
+            received = {t: int(v["received"]) for t, v in summary.get("topics", {}).items()}
+            exact = [
+                t
+                for t, info in interfaces.GRAPH_TOPICS.items()
+                if info.delivery is not interfaces.Delivery.EVENTS
+            ]
+            problems += count_problems(received, self.published, exact=exact)
+            counts = {"published": dict(sorted(self.published.items())), "exact": sorted(exact)}
+            (self.bag_path / PUBLISHER_COUNTS_FILE).write_text(
+                yaml.safe_dump(counts, sort_keys=False)
+            )
+        return problems
 
     def run_scenario(self) -> str:
         """Play the scenario file and wait for its end; return how it ended.
@@ -383,6 +574,15 @@ class Bringup:
         probe = self.probe
         mode_name = str(_scenario_mode(self.scenario_file))
         mode = MODE_NAMES[mode_name]
+        # The supervisor takes a mode once it has seen a joint state (it then publishes
+        # its own state): right after the gate opened that may be a few ms away.
+        wait_until(
+            lambda: probe.last_state is not None,
+            self.options.ready_timeout_s,
+            "the supervisor's first state",
+            probe.spin,
+            self.group.check_alive,
+        )
         probe.set_mode(MODE_HOLD)
         probe.set_mode(mode, str(self.scenario_file))
         timeout = self.options.scenario_timeout_s or 600.0
@@ -421,11 +621,29 @@ class Bringup:
         return f"{state.mode_name} after {_stamp_s(state) - t0:.3f} s of graph time"
 
     def stop(self) -> dict[str, int]:
-        """Stop every process (recorder first) and return the exit codes."""
-        codes = self.group.stop()
+        """Stop every process and return the exit codes.
+
+        A recorded run that was released is settled first (`_settle_recording`); the
+        graph's nodes stop before the recorder, which then writes what it holds, and the
+        closed bag is checked (`recording_problems`).
+        """
+        settled = False
+        if self.recording and self.released and self.probe is not None:
+            try:
+                self._settle_recording()
+                settled = True
+            except BringupError as exc:
+                self.recording_problems.append(f"end of run: {exc}")
+        graph = [s.name for s in self._specs]
+        codes = self.group.stop(names=graph)
+        codes.update(self.group.stop())
         if self.probe is not None:
             self.probe.close()
             self.probe = None
+        if self.bag_path is not None and self.bag_path.exists():
+            if not settled:
+                self.published = {}
+            self.recording_problems += self.verify_recording()
         return codes
 
     def __enter__(self) -> Bringup:
@@ -544,12 +762,18 @@ def run(options: RunOptions) -> int:
             status = 1
     if bringup.bag_path is not None:
         print(f"[bringup] bag: {bringup.bag_path}", flush=True)
+        for problem in bringup.recording_problems:
+            print(f"[bringup] recording incomplete: {problem}", file=sys.stderr, flush=True)
+        if not bringup.recording_problems and bringup.released:
+            print("[bringup] recording complete: every published message is in the bag", flush=True)
     if status == 0 and options.analyze and bringup.bag_path is not None and options.run_dir:
         from exo_control import analyze
 
         report = options.run_dir / "report"
         status = analyze.main([str(bringup.bag_path), "-o", str(report)])
         print(f"[bringup] report: {report}", flush=True)
+    if bringup.recording_problems:
+        status = status or 1
     if options.run_dir is not None:
         print(f"[bringup] run directory: {options.run_dir}", flush=True)
     return status

@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from exo_control import ros_util
+from exo_control import interfaces, ros_util
 from exo_control.errors import ConfigError, ControlError
 from exo_control.impedance import (
     ControllerConfig,
@@ -86,10 +86,16 @@ class ImpedanceControllerNode(Node):
         }
         self.last_refusal = ""
 
-        self.cmd_pub = self.create_publisher(
-            JointTorqueCommand, "/exo/joint_torque_command", ros_util.LOOP_PUB_QOS
+        self.cmd_pub = ros_util.CountingPublisher(
+            self,
+            JointTorqueCommand,
+            interfaces.JOINT_TORQUE_COMMAND,
+            ros_util.loop_pub_qos(self.lockstep),
         )
-        self.diag_pub = self.create_publisher(ros_util.DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = ros_util.CountingPublisher(
+            self, ros_util.DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
+        )
+        ros_util.serve_topic_status(self, [self.cmd_pub, self.diag_pub])
         self.create_subscription(JointState, "/exo/joint_states", self._on_state, ros_util.LOOP_QOS)
         self.create_subscription(
             JointReference, "/exo/joint_reference", self._on_reference, ros_util.LOOP_QOS

@@ -15,7 +15,7 @@ import signal
 import subprocess
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TextIO
@@ -194,9 +194,16 @@ class ProcessGroup:
                     f"{proc.streamer.tail()}"
                 )
 
-    def stop(self, name: str | None = None) -> dict[str, int]:
-        """Stop one node (or all, in reverse start order) and return their exit codes."""
-        targets = [p for p in reversed(self.processes) if name is None or p.spec.name == name]
+    def stop(
+        self, name: str | None = None, *, names: Collection[str] | None = None
+    ) -> dict[str, int]:
+        """Stop one node, the nodes `names`, or all (reverse start order); return exit codes."""
+        wanted = set(names) if names is not None else None
+        targets = [
+            p
+            for p in reversed(self.processes)
+            if (name is None or p.spec.name == name) and (wanted is None or p.spec.name in wanted)
+        ]
         for proc in targets:
             self._signal(proc, signal.SIGINT)
         self._wait(targets, self._sigint_timeout_s)

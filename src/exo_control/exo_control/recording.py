@@ -16,12 +16,17 @@ commits (sqlite3), and rewrites a snapshot `metadata.yaml` marked incomplete
 one flush period, and `exo_control.bag_recover.recover_bag` rewrites what reached the
 disk as a complete bag.
 
-Dropped messages. Each topic counts what it received; for a type whose first field is a
-`std_msgs/Header` or a `builtin_interfaces/Time` (JointState, the exo_msgs streams,
-/clock) the stamp is read from the CDR bytes and the spacing of consecutive stamps is
-kept (`StampGaps`): a step larger than `GAP_FACTOR` times the median period is a
-*suspected drop*. `BagSet.close` writes the per-topic summary as `recording_summary.yaml`
-beside `metadata.yaml`.
+Continuity. Each message comes with its publisher's sequence number (DDS numbers every
+sample a writer sends from 1); `SequenceTrack` keeps, per topic with one publisher, the
+first number (a first number above 1: the recording began after the publisher's first
+messages) and every jump (messages lost). With those, the middleware's own loss reports
+and the publishers' counts, `continuity_problems` says in one line per topic what is
+missing; an empty list is a complete recording. For a type whose first field is a
+`std_msgs/Header` or a `builtin_interfaces/Time` the spacing of consecutive stamps is
+kept too (`StampGaps`): a step larger than `GAP_FACTOR` median periods is a *suspected
+drop* (information only: a real-time loop may skip a period without losing a sample).
+`BagSet.close` writes the per-topic summary as `recording_summary.yaml` beside
+`metadata.yaml`.
 """
 
 from __future__ import annotations
@@ -211,6 +216,91 @@ class StampGaps:
         )
 
 
+#: Jumps kept by number in a SequenceTrack (the rest are counted only).
+MAX_LISTED_GAPS: Final = 20
+
+
+@dataclass
+class SequenceTrack:
+    """Continuity of one topic's publication sequence numbers.
+
+    Numbers are per publisher, so they say something only while the topic has one
+    publisher: once a second one has matched, the track is `ambiguous` and only counts.
+    A number 1 after others is a new publisher (a restarted node), counted in `restarts`.
+
+    Attributes:
+        first: the first number seen (None: none yet, or the middleware gives none).
+        last: the last number seen.
+        gaps: jumps (a number more than one above the last).
+        missing: messages inside those jumps.
+        non_increasing: numbers not above the last (repeats, reordering).
+        restarts: numbering that began again at 1.
+        unnumbered: messages without a sequence number.
+        max_publishers: the most publishers matched at once.
+        listed: the first MAX_LISTED_GAPS jumps as (last number before, messages missing).
+    """
+
+    first: int | None = None
+    last: int | None = None
+    gaps: int = 0
+    missing: int = 0
+    non_increasing: int = 0
+    restarts: int = 0
+    unnumbered: int = 0
+    max_publishers: int = 0
+    listed: list[tuple[int, int]] = field(default_factory=list)
+
+    @property
+    def ambiguous(self) -> bool:
+        """True once several publishers matched: the numbers interleave."""
+        return self.max_publishers > 1
+
+    @property
+    def start_missing(self) -> int:
+        """Messages the publisher sent before the first one recorded (0 if unknown)."""
+        if self.first is None or self.ambiguous or self.restarts:
+            return 0
+        return self.first - 1
+
+    def add(self, seq: int | None, publishers: int = 1) -> None:
+        """Account for the next message's sequence number with `publishers` matched."""
+        self.max_publishers = max(self.max_publishers, publishers)
+        if seq is None or seq <= 0:
+            self.unnumbered += 1
+            return
+        last, self.last = self.last, seq
+        if last is None:
+            self.first = seq
+            return
+        if seq == last + 1 or self.ambiguous:
+            return
+        if seq == 1:
+            self.restarts += 1
+        elif seq <= last:
+            self.non_increasing += 1
+        else:
+            self.gaps += 1
+            self.missing += seq - last - 1
+            if len(self.listed) < MAX_LISTED_GAPS:
+                self.listed.append((last, seq - last - 1))
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data for the summary file."""
+        return {
+            "first": self.first,
+            "last": self.last,
+            "tracked": not self.ambiguous and self.first is not None,
+            "max_publishers": self.max_publishers,
+            "start_missing": self.start_missing,
+            "gaps": self.gaps,
+            "missing": self.missing,
+            "non_increasing": self.non_increasing,
+            "restarts": self.restarts,
+            "unnumbered": self.unnumbered,
+            "listed_gaps": [{"after": a, "missing": m} for a, m in self.listed],
+        }
+
+
 @dataclass
 class TopicStats:
     """What one topic delivered.
@@ -222,7 +312,9 @@ class TopicStats:
         first_ns: receive time of the first message (ns since the epoch).
         last_ns: receive time of the last message.
         lost: messages the middleware reported lost (subscription message_lost events).
+        incompatible: publishers whose QoS kept them from matching (incompatible_qos).
         gaps: stamp spacing, for types with a leading Header/Time (else None).
+        sequence: continuity of the publishers' sequence numbers.
     """
 
     msgtype: str
@@ -231,11 +323,16 @@ class TopicStats:
     first_ns: int = 0
     last_ns: int = 0
     lost: int = 0
+    incompatible: int = 0
     gaps: StampGaps | None = None
+    sequence: SequenceTrack = field(default_factory=SequenceTrack)
 
-    def add(self, data: Buffer, receive_ns: int) -> None:
-        """Account for one message."""
+    def add(
+        self, data: Buffer, receive_ns: int, seq: int | None = None, publishers: int = 1
+    ) -> None:
+        """Account for one message (`seq`: its publisher's sequence number)."""
         self.received += 1
+        self.sequence.add(seq, publishers)
         self.bytes += len(data)
         self.first_ns = self.first_ns or receive_ns
         self.last_ns = receive_ns
@@ -253,6 +350,8 @@ class TopicStats:
             "bytes": self.bytes,
             "rate_hz": round((self.received - 1) / span_s, 3) if span_s > 0 else None,
             "lost_reported_by_middleware": self.lost,
+            "incompatible_publishers": self.incompatible,
+            "sequence": self.sequence.as_dict(),
         }
         if self.gaps is not None:
             rep = self.gaps.report()
@@ -274,18 +373,77 @@ def new_topic_stats(typestore: Typestore, msgtype: str) -> TopicStats:
 
 
 def summary_table(stats: Mapping[str, TopicStats]) -> str:
-    """One line per topic: messages, MB, suspected drops (stamp gaps) and lost."""
-    lines = [f"{'topic':<32} {'type':<36} {'messages':>9} {'MB':>8} {'gaps':>6} {'lost':>6}"]
+    """One line per topic: messages, MB, first sequence number, missing, lost, stamp gaps."""
+    lines = [
+        f"{'topic':<32} {'type':<36} {'messages':>9} {'MB':>8} {'first#':>7} "
+        f"{'missing':>7} {'lost':>6} {'stamp gaps':>10}"
+    ]
     for topic, s in sorted(stats.items()):
         gaps = "-"
         if s.gaps is not None:
             rep = s.gaps.report()
             gaps = str(rep.gaps) if rep.regular else "n/a"
+        seq = s.sequence
+        first = "n/a" if seq.ambiguous or seq.first is None else str(seq.first)
+        missing = "n/a" if seq.ambiguous else str(seq.missing)
         lines.append(
             f"{topic:<32} {s.msgtype:<36} {s.received:>9} {s.bytes / 1e6:>8.2f} "
-            f"{gaps:>6} {s.lost:>6}"
+            f"{first:>7} {missing:>7} {s.lost:>6} {gaps:>10}"
         )
     return "\n".join(lines)
+
+
+def continuity_problems(
+    stats: Mapping[str, TopicStats], *, require_start: bool = True
+) -> list[str]:
+    """What a recording lacks, one line per topic and kind (empty: complete).
+
+    Args:
+        stats: per-topic counts of the recording.
+        require_start: a topic whose first recorded message is not its publisher's
+            first is a problem too (the bringup's start gate promises that).
+    """
+    problems = []
+    for topic, s in sorted(stats.items()):
+        seq = s.sequence
+        if seq.missing:
+            where = ", ".join(f"{m} after #{a}" for a, m in seq.listed[:3])
+            more = f" (+{seq.gaps - 3} more gaps)" if seq.gaps > 3 else ""
+            problems.append(
+                f"{topic}: {seq.missing} messages missing in {seq.gaps} gap(s): {where}{more}"
+            )
+        if s.lost:
+            problems.append(f"{topic}: {s.lost} messages reported lost by the middleware")
+        if s.incompatible:
+            problems.append(
+                f"{topic}: {s.incompatible} publisher(s) with incompatible QoS not recorded"
+            )
+        if require_start and seq.start_missing:
+            problems.append(
+                f"{topic}: recording began after its publisher's first "
+                f"{seq.start_missing} message(s)"
+            )
+    return problems
+
+
+def count_problems(
+    received: Mapping[str, int], published: Mapping[str, int], *, exact: Iterable[str] = ()
+) -> list[str]:
+    """Compare what the recorder received with what the publishers say they published.
+
+    Args:
+        received: messages received per topic.
+        published: messages published per topic (summed over its publishers).
+        exact: topics whose publishers were quiet when `published` was taken, so the
+            counts must be equal; on the others the recorder may have received more.
+    """
+    exact = set(exact)
+    problems = []
+    for topic, count in sorted(published.items()):
+        got = received.get(topic, 0)
+        if got < count or (topic in exact and got != count):
+            problems.append(f"{topic}: {got} messages recorded, its publishers sent {count}")
+    return problems
 
 
 def summary_dict(
@@ -294,6 +452,12 @@ def summary_dict(
     """The content of recording_summary.yaml."""
     topics = {topic: s.as_dict() for topic, s in sorted(stats.items())}
     suspected = [t["stamps"]["suspected_missing"] for t in topics.values() if "stamps" in t]
+    problems = continuity_problems(stats, require_start=False)
+    late = [
+        f"{topic}: began after its publisher's first {s.sequence.start_missing} message(s)"
+        for topic, s in sorted(stats.items())
+        if s.sequence.start_missing
+    ]
     return {
         "bag": str(bag) if bag is not None else None,
         "storage": storage,
@@ -302,6 +466,10 @@ def summary_dict(
         "messages": sum(s.received for s in stats.values()),
         "suspected_missing": sum(x for x in suspected if x is not None),
         "lost_reported_by_middleware": sum(s.lost for s in stats.values()),
+        "continuous": not problems,
+        "problems": problems,
+        "from_first_sample": not late,
+        "late_start": late,
         "topics": topics,
     }
 
@@ -392,6 +560,7 @@ class BagSet:
         closed: the bags closed so far, in order.
         flushes: flushes done so far.
         last_summary: the summary of the last closed bag (recording_summary.yaml).
+        notes: more entries for recording_summary.yaml (the recorder's intake figures).
     """
 
     config: RecorderConfig
@@ -402,6 +571,7 @@ class BagSet:
     closed: list[Path] = field(default_factory=list)
     flushes: int = 0
     last_summary: dict[str, Any] | None = None
+    notes: dict[str, Any] = field(default_factory=dict)
     _writer: Writer | None = None
     _path: Path | None = None
     _connections: dict[str, Connection] = field(default_factory=dict)
@@ -489,20 +659,36 @@ class BagSet:
         if topic in self.bag_stats:
             self.bag_stats[topic].lost += count
 
-    def write(self, topic: str, data: bytes, stamp_ns: int | None = None) -> None:
+    def note_incompatible(self, topic: str, count: int) -> None:
+        """Add `count` publishers on `topic` whose QoS kept them from matching."""
+        if topic in self.stats:
+            self.stats[topic].incompatible += count
+        if topic in self.bag_stats:
+            self.bag_stats[topic].incompatible += count
+
+    def write(
+        self,
+        topic: str,
+        data: bytes,
+        stamp_ns: int | None = None,
+        seq: int | None = None,
+        publishers: int = 1,
+    ) -> None:
         """Write one serialized message received on `topic`.
 
         Args:
             topic: a topic registered with `add_topic`.
             data: the CDR bytes as received.
             stamp_ns: receive time (default: `clock_ns()`).
+            seq: the publisher's sequence number of the message (None: unknown).
+            publishers: publishers matched on the topic when it arrived.
         """
         now = self.clock_ns() if stamp_ns is None else stamp_ns
-        self.stats[topic].add(data, now)
+        self.stats[topic].add(data, now, seq, publishers)
         if self._writer is None:
             return
         self._writer.write(self._connections[topic], now, data)
-        self.bag_stats[topic].add(data, now)
+        self.bag_stats[topic].add(data, now, seq, publishers)
         self._bag_bytes += len(data)
         if self._should_split(now):
             self.split()
@@ -557,6 +743,7 @@ class BagSet:
         self.last_summary = summary_dict(
             self.bag_stats, bag=path, storage=self.config.storage, complete=True
         )
+        self.last_summary.update(self.notes)
         write_summary(path, self.last_summary)
         self.closed.append(path)
         return path

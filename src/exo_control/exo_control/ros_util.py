@@ -17,9 +17,12 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from exo_control import interfaces
 from exo_control.errors import ConfigError, ExoControlError
 
 #: Benchmark knob (bench/loop_timing.py --sub-depth, docs/LOOP_TIMING.md): the depth of
@@ -41,19 +44,39 @@ def _loop_sub_depth(default: int = 1) -> int:
 LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=_loop_sub_depth(), reliability=ReliabilityPolicy.RELIABLE
 )
-#: QoS of the publishers of the loop topics: the same, with a deeper history, so that a
-#: reliable reader that falls behind for up to 0.2 s (the bag recorder on a loaded
-#: machine) still receives every sample. Depth does not affect QoS matching.
-LOOP_PUB_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE
+#: QoS of the loop publishers in lockstep: every sample is kept until each reliable reader
+#: has acknowledged it, so a reader that falls behind (the recorder) makes `publish` wait
+#: instead of overwriting (`CountingPublisher` retries; docs/RECORDING.md).
+LOCKSTEP_LOOP_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE
 )
-#: QoS of state-like topics a late joiner must see (supervisor state): latched.
-LATCHED_QOS = QoSProfile(
+#: QoS of the loop publishers in real time: a deep history that never blocks the loop; a
+#: reader stalled for longer than it covers loses samples, which the recorder counts.
+REALTIME_LOOP_PUB_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1,
+    depth=interfaces.REALTIME_LOOP_HISTORY_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+)
+#: QoS of the supervisor's state: latched with a deep history, so no transition is
+#: overwritten before a slow or late reader has it.
+STATE_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=interfaces.STATE_HISTORY_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+#: QoS of /diagnostics publishers.
+EVENTS_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=interfaces.EVENTS_HISTORY_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+)
+
+
+def loop_pub_qos(lockstep: bool) -> QoSProfile:
+    """QoS of a loop topic's publisher: blocking KEEP_ALL in lockstep, deep KEEP_LAST else."""
+    return LOCKSTEP_LOOP_PUB_QOS if lockstep else REALTIME_LOOP_PUB_QOS
+
 
 # diagnostic_msgs levels are single bytes (b"\x00" ...), as rclpy exposes them.
 OK = DiagnosticStatus.OK
@@ -252,3 +275,84 @@ def close_nodes(nodes: list[Node]) -> None:
         if callable(close):
             close()
         node.destroy_node()
+
+
+class CountingPublisher:
+    """A publisher that counts what it published and never drops a sample on backpressure.
+
+    On a KEEP_ALL writer whose history is full (a reliable reader has not acknowledged
+    `max_samples` samples: Fast DDS's default resource limit, 5000) the middleware's
+    `publish` waits up to the reliability's max_blocking_time (100 ms) and then fails;
+    here it is tried again until it goes through, the node shuts down, or `should_stop`
+    says so. Each failed try is counted in `retries`. On a KEEP_LAST writer publish never
+    waits.
+
+    Attributes:
+        publisher: the rclpy publisher.
+        published: messages published.
+        retries: tries that found the history full.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        msg_type: Any,
+        topic: str,
+        qos: QoSProfile,
+        should_stop: Callable[[], bool] = lambda: False,
+    ) -> None:
+        self.node = node
+        self.publisher: Publisher = node.create_publisher(msg_type, topic, qos)
+        self.topic = self.publisher.topic_name
+        self.published = 0
+        self.retries = 0
+        self._should_stop = should_stop
+
+    def publish(self, msg: Any) -> bool:
+        """Publish `msg`, waiting while the writer's history is full; False if given up."""
+        while True:
+            try:
+                self.publisher.publish(msg)
+            except _rclpy.RCLError:
+                if self._should_stop() or not self.node.context.ok():
+                    return False
+                self.retries += 1
+                self.node.get_logger().warning(
+                    f"{self.topic}: a reliable reader is not keeping up (writer history full); "
+                    "waiting for it",
+                    throttle_duration_sec=1.0,
+                )
+                continue
+            self.published += 1
+            return True
+
+
+def serve_topic_status(
+    node: Node,
+    counted: Sequence[CountingPublisher] = (),
+    received: Callable[[], Mapping[str, int]] | None = None,
+) -> Any:
+    """Offer `~/topic_status` (exo_msgs/srv/TopicStatus) on `node`.
+
+    Every publisher and subscription of the node is listed with its matched count;
+    `counted` gives the published counts of the publishers that keep them, `received` the
+    received counts per subscribed topic (the recorder's).
+    """
+    from exo_msgs.srv import TopicStatus
+
+    def answer(_req: Any, res: Any) -> Any:
+        by_topic: dict[str, CountingPublisher] = {c.topic: c for c in counted}
+        got = dict(received()) if received is not None else {}
+        for pub in node.publishers:
+            c = by_topic.get(pub.topic_name)
+            res.publisher_topics.append(pub.topic_name)
+            res.matched_subscriptions.append(int(pub.get_subscription_count()))
+            res.published.append(c.published if c is not None else 0)
+            res.publish_retries.append(c.retries if c is not None else 0)
+        for sub in node.subscriptions:
+            res.subscription_topics.append(sub.topic_name)
+            res.matched_publishers.append(int(sub.get_publisher_count()))
+            res.received.append(int(got.get(sub.topic_name, 0)))
+        return res
+
+    return node.create_service(TopicStatus, "~/topic_status", answer)

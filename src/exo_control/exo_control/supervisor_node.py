@@ -21,7 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from exo_control import dds_env, ros_util
+from exo_control import dds_env, interfaces, ros_util
 from exo_control.errors import ConfigError, ControlError
 from exo_control.leg_model import load_robot
 from exo_control.supervisor import Mode, Supervisor, SupervisorConfig
@@ -67,11 +67,24 @@ class TrajectorySupervisorNode(Node):
             d("period of /exo/supervisor_state", read_only=True, float_range=(0.01, 10.0)),
         )
         self.declare_parameter(
+            "control_mode",
+            "lockstep",
+            d(
+                "lockstep or realtime: how /exo/joint_reference is delivered (lockstep: no "
+                "sample dropped for a slow reader; realtime: never blocks)",
+                read_only=True,
+                constraints="one of: lockstep, realtime",
+            ),
+        )
+        self.declare_parameter(
             "fault_on_driver_error",
             True,
             d("enter FAULT on an ERROR diagnostic of the joint driver", read_only=True),
         )
         p = self.get_parameter
+        mode = str(p("control_mode").value)
+        if mode not in ("lockstep", "realtime"):
+            raise ConfigError(f"control_mode must be lockstep or realtime, not {mode!r}")
         robot_file = str(p("robot_file").value)
         if not robot_file:
             raise ConfigError("parameter robot_file is required")
@@ -100,16 +113,22 @@ class TrajectorySupervisorNode(Node):
         self._last_state_pub_ns = -(10**18)
         self.refused_states = 0
 
-        self.ref_pub = self.create_publisher(
-            JointReference, "/exo/joint_reference", ros_util.LOOP_PUB_QOS
+        self.ref_pub = ros_util.CountingPublisher(
+            self,
+            JointReference,
+            interfaces.JOINT_REFERENCE,
+            ros_util.loop_pub_qos(mode == "lockstep"),
         )
-        self.state_pub = self.create_publisher(
-            SupervisorStateMsg, "/exo/supervisor_state", ros_util.LATCHED_QOS
+        self.state_pub = ros_util.CountingPublisher(
+            self, SupervisorStateMsg, interfaces.SUPERVISOR_STATE, ros_util.STATE_PUB_QOS
         )
         self.create_subscription(JointState, "/exo/joint_states", self._on_state, ros_util.LOOP_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         self.create_service(SetMode, "/exo/set_mode", self._on_set_mode)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = ros_util.CountingPublisher(
+            self, DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
+        )
+        ros_util.serve_topic_status(self, [self.ref_pub, self.state_pub, self.diag_pub])
         self.create_timer(1.0, self._diagnose)
         self._ref = JointReference(name=self.names)
         self._empty_ref = JointReference()

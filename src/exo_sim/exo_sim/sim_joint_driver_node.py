@@ -36,9 +36,9 @@ import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 
-from exo_control import ros_util
+from exo_control import interfaces, ros_util
 from exo_control.errors import ConfigError
 from exo_control.leg_model import LegModel, load_robot
 from exo_msgs.msg import JointTorqueCommand
@@ -152,6 +152,15 @@ class SimJointDriver(Node):
             ),
         )
         self.declare_parameter(
+            "start_gated",
+            False,
+            d(
+                "publish nothing and integrate no period until /exo/driver/gate opens (the "
+                "bringup's start gate: recording is ready first); false starts at once",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
             "diagnostics_period_s",
             1.0,
             d("period of /diagnostics", read_only=True, float_range=(0.05, 60.0)),
@@ -216,6 +225,8 @@ class SimJointDriver(Node):
         self._cmd_arrival = -math.inf  # time.monotonic() of its arrival
         self._published_at: dict[int, float] = {}
         self._stop = threading.Event()
+        self.start_gated = bool(self.get_parameter("start_gated").value)
+        self._gate_open = not self.start_gated  # guarded by _cond
         self.rejected = 0
         self.last_reject = ""
         self.missing = 0
@@ -225,16 +236,27 @@ class SimJointDriver(Node):
         self.fault_reason = ""
         self._t0_wall_ns = time.time_ns()
 
-        self.state_pub = self.create_publisher(
-            JointState, "/exo/joint_states", ros_util.LOOP_PUB_QOS
+        loop_qos = ros_util.loop_pub_qos(self.lockstep)
+        self.state_pub = ros_util.CountingPublisher(
+            self, JointState, interfaces.JOINT_STATES, loop_qos, self._stop.is_set
         )
-        self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.lockstep else None
-        self.diag_pub = self.create_publisher(ros_util.DiagnosticArray, "/diagnostics", 10)
+        self.clock_pub = (
+            ros_util.CountingPublisher(self, Clock, interfaces.CLOCK, loop_qos, self._stop.is_set)
+            if self.lockstep
+            else None
+        )
+        self.diag_pub = ros_util.CountingPublisher(
+            self, ros_util.DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
+        )
         self.create_subscription(
             JointTorqueCommand, "/exo/joint_torque_command", self._on_command, ros_util.LOOP_QOS
         )
         self.create_service(Trigger, "/exo/driver/reset", self._on_reset)
         self.create_service(Trigger, "/exo/driver/clear_fault", self._on_clear_fault)
+        self.create_service(SetBool, "/exo/driver/gate", self._on_gate)
+        ros_util.serve_topic_status(
+            self, [p for p in (self.state_pub, self.clock_pub, self.diag_pub) if p is not None]
+        )
         self.create_timer(float(self.get_parameter("diagnostics_period_s").value), self._diagnose)
         self._state_msg = JointState(name=self.names)
         self._init_timing_report()
@@ -346,6 +368,8 @@ class SimJointDriver(Node):
         tau_applied: Any = np.zeros(len(self.names))
         started = False  # simulated time stands still until the first command
         while not self._stop.is_set():
+            if not self._wait_gate():
+                return
             stamp = self._now_ns()
             self._publish_state(stamp, tau_applied)
             answered, tau = self._wait_command(stamp, started)
@@ -368,11 +392,20 @@ class SimJointDriver(Node):
                 tau = np.zeros(len(self.names))
             tau_applied = self._step(tau)
 
+    def _wait_gate(self) -> bool:
+        """Block while the start gate is closed; False when the node is stopping."""
+        with self._cond:
+            while not self._gate_open and not self._stop.is_set():
+                self._cond.wait(LOCKSTEP_REPUBLISH_S)
+        return not self._stop.is_set()
+
     def _wait_command(self, stamp: int, started: bool) -> tuple[bool, Any]:
         """Wait for the command answering the state `stamp` (lockstep).
 
-        Before the first command ever arrives the state is offered again every
-        LOCKSTEP_REPUBLISH_S, without limit; afterwards the wait ends after wait_s.
+        Before the first command ever arrives the wait has no limit: behind the start
+        gate (the graph was connected before it opened) each state is published once;
+        without it (manual start) the state is offered again every LOCKSTEP_REPUBLISH_S
+        until someone answers. Afterwards the wait ends after wait_s.
         """
         deadline = time.monotonic() + self.wait_s
         with self._cond:
@@ -382,7 +415,7 @@ class SimJointDriver(Node):
                     if remaining <= 0:
                         break
                     self._cond.wait(remaining)
-                elif not self._cond.wait(LOCKSTEP_REPUBLISH_S):
+                elif not self._cond.wait(LOCKSTEP_REPUBLISH_S) and not self.start_gated:
                     self._cond.release()
                     try:
                         self._publish_state(stamp, np.zeros(len(self.names)))
@@ -393,6 +426,8 @@ class SimJointDriver(Node):
     def _realtime_loop(self) -> None:
         period_s = self.period_ns / NS
         tau_applied: Any = np.zeros(len(self.names))
+        if not self._wait_gate():
+            return
         next_t = time.monotonic()
         self._rearm()
         stamp = self._now_ns()
@@ -400,6 +435,14 @@ class SimJointDriver(Node):
         while not self._stop.is_set():
             next_t += period_s
             _sleep_until(next_t)
+            if not self._gate_open:
+                # Gate closed (end of a recorded run): the simulated leg stands still, no
+                # state is published; on reopening the loop starts afresh.
+                if not self._wait_gate():
+                    return
+                next_t = time.monotonic()
+                self._rearm()
+                self.monitor.reset()
             now = time.monotonic()
             with self._lock:
                 answered = self._cmd_state_ns == stamp
@@ -694,6 +737,22 @@ class SimJointDriver(Node):
         self._streak = 0  # periods answered in a row before the watch is armed
         self._first_answer: float | None = None
 
+    def _on_gate(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
+        """Open (data=true) or close the start gate: time runs only while it is open.
+
+        Closing lets the period under way finish (its state answered and integrated);
+        then nothing more is published until it opens again.
+        """
+        with self._cond:
+            was = self._gate_open
+            self._gate_open = bool(req.data)
+            self._cond.notify_all()
+        res.success = True
+        state = "open" if req.data else "closed"
+        res.message = f"gate {state}" + ("" if was != bool(req.data) else " (already)")
+        self.get_logger().info(f"start gate {state}")
+        return res
+
     def _on_clear_fault(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         reason = self.fault_reason
         self._rearm()
@@ -727,6 +786,7 @@ class SimJointDriver(Node):
             )
         values: dict[str, object] = {
             "mode": "lockstep" if self.lockstep else "realtime",
+            "gate": "open" if self._gate_open else "closed",
             "sim_time_s": f"{self.leg.t_s:.3f}",
             "steps": self.leg.step_count,
             "rejected_commands": self.rejected,
