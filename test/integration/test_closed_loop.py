@@ -24,14 +24,16 @@ def read_loop(bag: Path) -> dict[str, dict[int, Any]]:
     from exo_control.typestore import exo_typestore
 
     store = exo_typestore()
-    out: dict[str, dict[int, Any]] = {"state": {}, "ref": {}, "cmd": {}, "sup": {}}
+    out: dict[str, dict[int, Any]] = {"state": {}, "ref": {}, "ref_all": {}, "cmd": {}, "sup": {}}
     with Reader(bag) as reader:
         for conn, _, raw in reader.messages():
             msg = store.deserialize_cdr(raw, conn.msgtype)
             if conn.topic == "/exo/joint_states":
                 out["state"][_ns(msg.header.stamp)] = np.array(msg.position)
-            elif conn.topic == "/exo/joint_reference" and len(msg.position):
-                out["ref"][_ns(msg.header.stamp)] = np.array(msg.position)
+            elif conn.topic == "/exo/joint_reference":
+                out["ref_all"][_ns(msg.header.stamp)] = np.array(msg.position)
+                if len(msg.position):
+                    out["ref"][_ns(msg.header.stamp)] = np.array(msg.position)
             elif conn.topic == "/exo/joint_torque_command":
                 out["cmd"][_ns(msg.state_stamp)] = (np.array(msg.effort), msg.status)
             elif conn.topic == "/exo/supervisor_state":
@@ -68,7 +70,12 @@ def paper_run(
         bringup.group.exit_codes
     )
     assert bag is not None
-    return {"ended": ended, "bag": bag, "data": read_loop(bag)}
+    return {
+        "ended": ended,
+        "bag": bag,
+        "data": read_loop(bag),
+        "problems": bringup.recording_problems,
+    }
 
 
 def segment_ends(ref: dict[int, Any], cmd: dict[int, Any]) -> list[int]:
@@ -103,13 +110,11 @@ def test_figure_13f_error_and_steady_torque(paper_run: dict[str, Any]) -> None:
 
 
 def test_loop_is_lockstep(paper_run: dict[str, Any]) -> None:
-    """Every state has exactly one command, and simulated time advances 1 ms a period."""
+    """Every state from the driver's first has exactly one command; 1 ms a period."""
     data = paper_run["data"]
     stamps = np.array(sorted(data["state"]))
+    assert stamps[0] == 0, "the bag starts with the driver's first state"
     assert np.all(np.diff(stamps) == 1_000_000)
-    # While both topics were recorded (the recorder subscribes to them one after the
-    # other), every state was answered by exactly the command computed from it.
-    first = max(min(data["cmd"]), int(stamps[0]))
-    last = min(max(data["cmd"]), int(stamps[-1]))
-    window = {int(s) for s in stamps if first <= s <= last}
-    assert window == {s for s in data["cmd"] if first <= s <= last}
+    assert set(data["cmd"]) == set(data["state"])
+    assert set(data["ref_all"]) == set(data["state"])
+    assert paper_run["problems"] == []

@@ -26,7 +26,10 @@ from exo_control.recording import (
     BagSet,
     RecorderConfig,
     RecorderError,
+    SequenceTrack,
     StampGaps,
+    continuity_problems,
+    count_problems,
     header_stamp_ns,
     is_stamped,
 )
@@ -465,3 +468,86 @@ def test_bag_source_selects_topics(store: Typestore, tmp_path: Path) -> None:
     (torn / "bag.mcap").write_bytes((torn / "bag.mcap").read_bytes()[:-10])
     with pytest.raises(ConfigError, match="bag_recover"):
         BagSource(torn / "bag.mcap")
+
+
+# --- continuity: sequence numbers, publisher counts ------------------------------------
+
+
+def test_sequence_track_finds_late_start_gaps_restarts_and_reordering() -> None:
+    track = SequenceTrack()
+    for seq in [5, 6, 7, 10, 11, 11, 9, 12, 1, 2]:
+        track.add(seq)
+    assert (track.first, track.last) == (5, 2)  # restarted at 1
+    assert (track.gaps, track.missing, track.listed) == (1, 2, [(7, 2)])
+    assert track.non_increasing == 2  # the repeated 11 and the late 9
+    assert track.restarts == 1
+    assert track.start_missing == 0  # a restart makes the start unknowable
+    fresh = SequenceTrack()
+    for seq in [3, 4]:
+        fresh.add(seq)
+    assert fresh.start_missing == 2
+    unnumbered = SequenceTrack()
+    unnumbered.add(None)
+    unnumbered.add(0)
+    assert unnumbered.unnumbered == 2 and unnumbered.first is None
+
+
+def test_sequence_track_with_several_publishers_only_counts() -> None:
+    track = SequenceTrack()
+    for seq, pubs in [(1, 1), (2, 1), (1, 2), (7, 2), (3, 2)]:
+        track.add(seq, pubs)
+    assert track.ambiguous and track.gaps == 0 and track.missing == 0
+    assert track.as_dict()["tracked"] is False
+
+
+def test_continuity_problems_name_the_topic_and_the_gap(store: Typestore, tmp_path: Path) -> None:
+    bags = BagSet(RecorderConfig(tmp_path / "bag"), store)
+    bags.add_topic("/exo/joint_states", JS)
+    bags.add_topic("/exo/joint_reference", REF)
+    bags.open()
+    for i in range(1, 101):
+        if i not in (40, 41, 42):
+            bags.write("/exo/joint_states", joint_state(store, i), T0_NS + i * PERIOD_NS, seq=i)
+        if i > 5:  # joined late
+            bags.write("/exo/joint_reference", reference(store, i), T0_NS + i * PERIOD_NS, seq=i)
+    bags.note_lost("/exo/joint_states", 4)
+    bags.close()
+    problems = continuity_problems(bags.stats)
+    assert problems == [
+        "/exo/joint_reference: recording began after its publisher's first 5 message(s)",
+        "/exo/joint_states: 3 messages missing in 1 gap(s): 3 after #39",
+        "/exo/joint_states: 4 messages reported lost by the middleware",
+    ]
+    assert continuity_problems(bags.stats, require_start=False) == problems[1:]
+    summary = yaml.safe_load((tmp_path / "bag" / SUMMARY_FILE).read_text())
+    assert summary["continuous"] is False and summary["problems"] == problems[1:]
+    assert summary["from_first_sample"] is False
+    assert summary["topics"]["/exo/joint_states"]["sequence"]["missing"] == 3
+    clean = BagSet(RecorderConfig(tmp_path / "clean"), store)
+    clean.add_topic("/exo/joint_states", JS)
+    clean.open()
+    for i in range(1, 11):
+        clean.write("/exo/joint_states", joint_state(store, i), T0_NS + i * PERIOD_NS, seq=i)
+    clean.close()
+    assert continuity_problems(clean.stats) == []
+
+
+def test_count_problems_against_the_publishers() -> None:
+    received = {"/a": 10, "/b": 12, "/diag": 30}
+    published = {"/a": 10, "/b": 11, "/diag": 29, "/c": 1}
+    assert count_problems(received, published, exact=["/a", "/b", "/c"]) == [
+        "/b: 12 messages recorded, its publishers sent 11",
+        "/c: 0 messages recorded, its publishers sent 1",
+    ]
+    assert count_problems(received, published) == ["/c: 0 messages recorded, its publishers sent 1"]
+
+
+def test_lockstep_holes() -> None:
+    from exo_control.analysis.completeness import lockstep_holes
+
+    stamps = np.arange(0, 100, dtype=np.int64) * PERIOD_NS
+    assert lockstep_holes(stamps) == (0, 0, None)
+    repeated = np.concatenate([stamps[:10], stamps[9:10], stamps[10:]])  # a republished state
+    assert lockstep_holes(repeated) == (0, 0, None)
+    holed = np.delete(stamps, [20, 21, 50])
+    assert lockstep_holes(holed) == (2, 3, 19 * PERIOD_NS)

@@ -5,8 +5,10 @@ Usage::
     analyze BAG [-o OUTDIR] [--topics TOPIC|ROLE=TOPIC ...] [--no-plots] [--quiet]
 
 Writes ``OUTDIR/metrics.json``, ``OUTDIR/report.md`` and the PNG figures, and prints a
-summary. Exit status 0 on success, 2 (with one line on stderr) when the bag is missing,
-unreadable or lacks ``/exo/joint_states``, or the arguments are wrong.
+summary. Exit status 0 on success; 1 when the recording is incomplete (one line per
+topic and gap on stderr: `exo_control.analysis.completeness`; the report is written
+all the same, with the verdict at its top); 2 (with one line on stderr) when the bag is
+missing, unreadable or lacks ``/exo/joint_states``, or the arguments are wrong.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from exo_control.analysis.bag_reader import (
     load_exo_bag,
     resolve_topics,
 )
+from exo_control.analysis.completeness import check_recording
 from exo_control.analysis.metrics import DEFAULT_JOINT_LIMITS_RAD, MetricsConfig, compute_metrics
 from exo_control.analysis.report import ReportFiles, summary_text, write_report
 from exo_control.errors import AnalysisError
@@ -34,6 +37,7 @@ from exo_control.errors import AnalysisError
 #: Bags with fewer messages than this read without a progress bar.
 PROGRESS_MIN_MESSAGES = 100_000
 EXIT_OK = 0
+EXIT_INCOMPLETE = 1
 EXIT_USAGE = 2
 
 
@@ -244,6 +248,7 @@ def run_analysis(
     t1 = time.perf_counter()
     seconds["read_s"] = t1 - t0
     metrics = compute_metrics(data, cfg)
+    metrics["recording"] = check_recording(data, bag).as_dict()
     t2 = time.perf_counter()
     seconds["metrics_s"] = t2 - t1
     written = {}
@@ -339,7 +344,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"  analysed {run.messages} messages in {total:.2f} s "
             f"({run.messages / max(total, 1e-9):,.0f} msg/s)\n"
         )
-    return EXIT_OK
+    problems = run.metrics["recording"]["problems"]
+    for problem in problems:
+        sys.stderr.write(f"analyze: recording incomplete: {problem}\n")
+    return EXIT_INCOMPLETE if problems else EXIT_OK
 
 
 if __name__ == "__main__":

@@ -52,6 +52,9 @@ GATE_PARAMETER = "start_gated"
 PUBLISHER_COUNTS_FILE = "publisher_counts.yaml"
 #: Wall time the end of a run may take to settle (loop quiet, recorder caught up), s.
 SETTLE_TIMEOUT_S = 60.0
+#: The recorder is taken to have received all it will once its counts stand still this
+#: long at the end of a run, s.
+STALL_TIMEOUT_S = 3.0
 #: Interval between two looks at the publishers' counts while waiting for quiet, s.
 QUIET_POLL_S = 0.2
 #: Mode names of exo_msgs/SupervisorState (MODE_*), by value.
@@ -519,18 +522,24 @@ class Bringup:
                 raise BringupError("the loop did not go quiet after the gate closed")
             before = now
         self.published = now
-
-        def caught_up() -> bool:
-            got = probe.topic_status("bag_recorder")["sub"]
-            return all(got.get(t, (0, 0))[1] >= n for t, n in self.published.items())
-
-        wait_until(
-            caught_up,
-            SETTLE_TIMEOUT_S,
-            "the recorder to receive what was published",
-            probe.spin,
-            self.group.check_alive,
-        )
+        # Wait until the recorder has received what was published, or until it stops
+        # making progress (what is missing then is reported by verify_recording).
+        last: dict[str, int] = {}
+        progress_at = time.monotonic()
+        while True:
+            self.group.check_alive()
+            got = {t: n for t, (_, n) in probe.topic_status("bag_recorder")["sub"].items()}
+            short = {t: got.get(t, 0) for t, n in self.published.items() if got.get(t, 0) < n}
+            if not short:
+                return
+            now_s = time.monotonic()
+            if short != last:
+                last, progress_at = short, now_s
+            elif now_s - progress_at > STALL_TIMEOUT_S:
+                return
+            t_next = now_s + QUIET_POLL_S / 2
+            while time.monotonic() < t_next:
+                probe.spin(0.02)
 
     def verify_recording(self) -> list[str]:
         """What the closed bag lacks against its start and the publishers' counts.
@@ -627,11 +636,9 @@ class Bringup:
         graph's nodes stop before the recorder, which then writes what it holds, and the
         closed bag is checked (`recording_problems`).
         """
-        settled = False
         if self.recording and self.released and self.probe is not None:
             try:
                 self._settle_recording()
-                settled = True
             except BringupError as exc:
                 self.recording_problems.append(f"end of run: {exc}")
         graph = [s.name for s in self._specs]
@@ -641,8 +648,6 @@ class Bringup:
             self.probe.close()
             self.probe = None
         if self.bag_path is not None and self.bag_path.exists():
-            if not settled:
-                self.published = {}
             self.recording_problems += self.verify_recording()
         return codes
 

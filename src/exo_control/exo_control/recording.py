@@ -230,7 +230,7 @@ class SequenceTrack:
 
     Attributes:
         first: the first number seen (None: none yet, or the middleware gives none).
-        last: the last number seen.
+        last: the highest number seen since the publisher's numbering (re)started.
         gaps: jumps (a number more than one above the last).
         missing: messages inside those jumps.
         non_increasing: numbers not above the last (repeats, reordering).
@@ -268,21 +268,23 @@ class SequenceTrack:
         if seq is None or seq <= 0:
             self.unnumbered += 1
             return
-        last, self.last = self.last, seq
+        last = self.last
         if last is None:
-            self.first = seq
+            self.first = self.last = seq
             return
         if seq == last + 1 or self.ambiguous:
-            return
-        if seq == 1:
+            self.last = seq
+        elif seq == 1:
             self.restarts += 1
+            self.last = seq
         elif seq <= last:
-            self.non_increasing += 1
+            self.non_increasing += 1  # `last` stays the highest number seen
         else:
             self.gaps += 1
             self.missing += seq - last - 1
             if len(self.listed) < MAX_LISTED_GAPS:
                 self.listed.append((last, seq - last - 1))
+            self.last = seq
 
     def as_dict(self) -> dict[str, Any]:
         """Plain data for the summary file."""

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_control.analysis.completeness import render_completeness
 from exo_control.errors import AnalysisError
 
 #: Sections in report order, with their title.
@@ -114,6 +115,8 @@ def render_markdown(metrics: Mapping[str, Any], plots: Mapping[str, str]) -> str
     bag = metrics["bag"]
     title = "/".join(Path(bag["path"]).parts[-2:])
     lines = [f"# Run analysis: {title}", ""]
+    if "recording" in metrics:
+        lines += render_completeness(metrics["recording"])
     lines += _table(
         ["bag", "storage", "duration [s]", "joint states", "rate [Hz]", "joints", "sim clock"],
         [
@@ -508,6 +511,10 @@ def summary_text(metrics: Mapping[str, Any], report_md: Path | None = None) -> s
         f"Analysis of {bag['path']} ({bag['storage']}, {bag['duration_s']:.1f} s, "
         f"{bag['joint_states_samples']} joint states at {_fmt(rate)} Hz)"
     ]
+    if "recording" in metrics:
+        rec = metrics["recording"]
+        verdict = "complete" if rec["complete"] else f"INCOMPLETE ({len(rec['problems'])} problems)"
+        out.append(f"  recording: {verdict}")
     if "tracking" in metrics:
         joints = metrics["tracking"]["joints"]
         out.append(f"  tracking RMS [deg]: {_joint_line(joints, 'rms_error_deg')}")
