@@ -18,8 +18,9 @@ stamp gaps = suspected drops, middleware-reported losses) is logged and written 
 
 Parameters: output (bag directory, required), topics (empty: every topic), storage,
 max_bag_size_mb, max_bag_duration_s, flush_period_s, discovery_period_s, start_paused,
-subscription_depth, executor (single or events: the EventsExecutor, spun with spin_once,
-takes about half the CPU per message, bench/recorder_throughput.py).
+subscription_depth, queue_size, executor (single or events: the EventsExecutor, spun with
+spin_once, takes about half the CPU per message, bench/recorder_throughput.py, but gives
+no sequence numbers with this rclpy, so gaps are then found by counts and stamps only).
 Services: /exo/recorder/start, /exo/recorder/stop, /exo/recorder/split (std_srvs/Trigger),
 /bag_recorder/topic_status (exo_msgs/TopicStatus: matched publishers and messages
 received per topic; the bringup's start gate and end-of-run check).
@@ -67,6 +68,8 @@ SUBSCRIPTION_DEPTH = 1000
 INTAKE_QUEUE_SIZE = 100_000
 #: Most messages the writer thread writes under one lock.
 WRITE_BATCH = 512
+#: Message info of a message received without it (the EventsExecutor).
+NO_INFO: dict[str, Any] = {}
 #: How often the spin loop looks at the stop flag when no message arrives, s.
 STOP_POLL_S = 0.1
 #: Executors the `executor` parameter may name.
@@ -283,10 +286,18 @@ class BagRecorderNode(Node):
                 t, int(status.current_count)
             ),
         )
+        # rclpy 7.1.6's EventsExecutor cannot call a callback that takes the message info
+        # ("SystemError: null argument to internal routine"): without it there are no
+        # sequence numbers, and continuity rests on counts and stamps (docs/RECORDING.md).
+        callback: Any = (
+            (lambda data, t=topic: self._intake(t, data, NO_INFO))
+            if self.executor_name == "events"
+            else (lambda data, info, t=topic: self._intake(t, data, info))
+        )
         self._subs[topic] = self.create_subscription(
             _message_class(ros_type),
             topic,
-            lambda data, info, t=topic: self._intake(t, data, info),
+            callback,
             qos,
             raw=True,
             event_callbacks=events,
@@ -408,6 +419,7 @@ class BagRecorderNode(Node):
             "max_waiting": self.queue_max,
             "intake_held_back": self.queue_waits,
         }
+        self.bags.notes["sequence_numbers"] = self.executor_name != "events"
 
     def _on_stop(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self._settle()
