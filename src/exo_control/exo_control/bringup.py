@@ -362,9 +362,12 @@ class Bringup:
         self.released = False
         #: Per recorded topic, what its publishers said they published at the end.
         self.published: dict[str, int] = {}
+        #: Topics whose publishers were quiet when `published` was taken (counts exact).
+        self.exact: list[str] = []
         #: What the recording lacks, one line per topic (empty: complete); set by stop().
         self.recording_problems: list[str] = []
         self._specs: list[NodeSpec] = []
+        self._gated = {n.name for n in self.graph.nodes if n.gated}
 
     def inputs(self) -> dict[str, str]:
         """Values for the graph's `inputs`."""
@@ -388,7 +391,7 @@ class Bringup:
         dds_env.apply_to_current_process(self.options.dds_profile, self.options.domain_id)
         self.probe = GraphProbe()
         self.node_names = {n.name: n.node_names for n in self.graph.nodes if n.node_names}
-        gated = {n.name for n in self.graph.nodes if n.gated}
+        gated = self._gated
         if self.recording:
             assert self.run_dir is not None
             self.bag_path = self.run_dir / "bag"
@@ -487,13 +490,15 @@ class Bringup:
                 )
             self.probe.spin(0.05)
 
-    def _published(self) -> dict[str, int]:
-        """Messages published per recorded topic, summed over the graph's nodes."""
+    def _published(self, only: set[str] | None = None) -> dict[str, int]:
+        """Messages published per recorded topic, summed over the graph's nodes (`only`)."""
         assert self.probe is not None
         recorded = set(self.options.record_topics)
         totals: dict[str, int] = {}
         for spec in self._specs:
             for name in self.hosted(spec):
+                if only is not None and name not in only:
+                    continue
                 for topic, (_, count) in self.probe.topic_status(name)["pub"].items():
                     if topic in recorded:
                         totals[topic] = totals.get(topic, 0) + count
@@ -504,23 +509,23 @@ class Bringup:
         assert self.probe is not None
         probe = self.probe
         probe.set_gate(False)
-        loop = {
-            t
-            for t, info in interfaces.GRAPH_TOPICS.items()
-            if info.delivery is not interfaces.Delivery.EVENTS
-        }
+        gated = {n for s_ in self._specs if s_.name in self._gated for n in self.hosted(s_)}
         deadline = time.monotonic() + SETTLE_TIMEOUT_S
-        before = self._published()
-        while True:  # quiet: two looks QUIET_POLL_S apart see the same loop counts
+        before, before_gated = self._published(), self._published(gated)
+        while True:  # the driver's topics stand still between two looks QUIET_POLL_S apart
             t_next = time.monotonic() + QUIET_POLL_S
             while time.monotonic() < t_next:
                 probe.spin(0.02)
-            now = self._published()
-            if all(now.get(t) == before.get(t) for t in loop):
+            now, now_gated = self._published(), self._published(gated)
+            if now_gated == before_gated:
                 break
             if time.monotonic() > deadline:
-                raise BringupError("the loop did not go quiet after the gate closed")
-            before = now
+                raise BringupError("the joint driver did not stop after the gate closed")
+            before, before_gated = now, now_gated
+        # Topics that stood still too must match exactly; the others (diagnostics, a
+        # real-time controller's stale-state commands) keep going, and the recorder must
+        # have at least what they had sent by now.
+        self.exact = sorted(t for t in now if now[t] == before.get(t))
         self.published = now
         # Wait until the recorder has received what was published, or until it stops
         # making progress (what is missing then is reported by verify_recording).
@@ -558,13 +563,8 @@ class Bringup:
         problems = list(summary.get("problems", [])) + list(summary.get("late_start", []))
         if self.published:
             received = {t: int(v["received"]) for t, v in summary.get("topics", {}).items()}
-            exact = [
-                t
-                for t, info in interfaces.GRAPH_TOPICS.items()
-                if info.delivery is not interfaces.Delivery.EVENTS
-            ]
-            problems += count_problems(received, self.published, exact=exact)
-            counts = {"published": dict(sorted(self.published.items())), "exact": sorted(exact)}
+            problems += count_problems(received, self.published, exact=self.exact)
+            counts = {"published": dict(sorted(self.published.items())), "exact": self.exact}
             (self.bag_path / PUBLISHER_COUNTS_FILE).write_text(
                 yaml.safe_dump(counts, sort_keys=False)
             )
