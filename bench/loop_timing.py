@@ -10,7 +10,7 @@
 
 Brings the graph up in `realtime` mode through `exo_control.bringup` on the loopback DDS
 profile: graph `sim` (three processes), `sim_composed` with --composed (one process,
-`ros2 run exo_control composed_loop`), or with --composed-pair driver + controller in one
+`ros2 run exo_sim composed_loop`), or with --composed-pair driver + controller in one
 process and the supervisor in its own. It lets the graph settle, clears a start-up fault,
 plays HOLD then the WALK scenario (or holds) and lets it ramp in, then starts the
 measurement window (`/exo/driver/clear_fault` resets the driver's deadline monitor and
@@ -282,9 +282,10 @@ class Bench:
         drv, ctl = by_name[DRIVER], by_name[CONTROLLER]
         pair = {
             "name": COMPOSED,
-            "package": "exo_control",
+            "package": "exo_sim",
             "executable": "composed_loop",
             "node_names": [DRIVER, CONTROLLER],
+            "gated": True,
             "params": drv["params"] + ctl["params"],
             "inputs": sorted(set(drv["inputs"]) | set(ctl["inputs"])),
             "publishes": drv.get("publishes", []) + ctl.get("publishes", []),
@@ -607,7 +608,8 @@ def main(argv: list[str] | None = None) -> int:
     if not os.environ.get("AMENT_PREFIX_PATH") or not os.environ.get("EXO_ROOT"):
         print("loop_timing: source ros_ws/env.sh first", file=sys.stderr)
         return 1
-    from exo_control.errors import BringupError, ConfigError
+    from exo_control.errors import BringupError
+    from exo_core.errors import ConfigError
 
     bench = Bench(args)
     try:

@@ -60,7 +60,7 @@ def run_publisher(args: argparse.Namespace) -> int:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from exo_control.ros_util import LOOP_QOS, to_stamp
+    from exo_core.ros.util import LOOP_QOS, to_stamp
     from exo_msgs.msg import JointReference, JointTorqueCommand
 
     rclpy.init(args=[])

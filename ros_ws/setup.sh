@@ -5,7 +5,7 @@
 # requirements + constraints + interpreter matches, colcon builds incrementally.
 #
 # This script is the single place where the PyPI wheels' gaps are fixed (see
-# ../../shared/TOOLCHAIN_NOTES.md and the README's "Set-up" section):
+# docs/TOOLCHAIN.md and the README's "Set-up" section):
 #   1. four ament packages missing from the wheels' metadata  -> requirements.txt
 #   2. setuptools < 80 for colcon --symlink-install              -> requirements.txt
 #   3. CMake files naming the wheel builder's /opt/python paths   -> fix_wheel_cmake_paths

@@ -1,12 +1,12 @@
 # The closed loop of graphs/sim.yaml with its three nodes composed in ONE process
-# (`ros2 run exo_control composed_loop`, docs/LOOP_TIMING.md): the same nodes, names,
+# (`ros2 run exo_sim composed_loop`, docs/LOOP_TIMING.md): the same nodes, names,
 # parameter files, topics and services, one executor. `node_names` lists the nodes the
 # process hosts: the bringup waits for each of them, and for the union of their topics
 # and services below. Paths are relative to config/.
 name: sim_composed
 nodes:
   - name: composed_loop
-    package: exo_control
+    package: exo_sim
     executable: composed_loop
     node_names: [sim_joint_driver, trajectory_supervisor, impedance_controller]
     params: [params/sim_joint_driver.yaml, params/trajectory_supervisor.yaml,

@@ -6,11 +6,11 @@ impedance_controller:
     kp: [80.0, 80.0, 50.0]            # N·m/rad, Figure 12 / Section 6 of the single-leg paper
     kd: [12.0, 12.0, 2.0]             # N·m·s/rad
     kp_max: [300.0, 300.0, 150.0]     # ceilings a run-time change may not pass
-    kd_max: [30.0, 30.0, 3.0]         # ankle Kd <= 3: the 1 kHz stability margin (PAPER_NOTES)
+    kd_max: [30.0, 30.0, 3.0]         # ankle Kd <= 3: the 1 kHz stability margin (docs/PAPERS.md)
     torque_limit_nm: [0.0, 0.0, 0.0]  # 0: the robot file's child-safe cap (also the ceiling)
     human_gravity_fraction: 1.0       # share of the child's own segment weight compensated
     state_timeout_s: 0.02
     reference_timeout_s: 0.05
     pd_ramp_s: 0.5
-    reference_sync_timeout_s: 0.5
+    reference_sync_timeout_s: 5.0     # lockstep: wall-time bound that only a dead or stalled supervisor reaches
     diagnostics_period_s: 1.0

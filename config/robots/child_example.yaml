@@ -1,5 +1,5 @@
 # Generated, do not edit; regenerate with:
-#   python -m exo_control.leg_model child --upper-leg-m 0.33 --lower-leg-m 0.39 --body-mass-kg 30.0 --name child_example
+#   python -m exo_core.robot child --upper-leg-m 0.33 --lower-leg-m 0.39 --body-mass-kg 30.0 --name child_example
 # Schema: config/robots/README.md
 schema_version: 1
 name: child_example

@@ -1,10 +1,10 @@
 # The paper's Simplified model: Sarajchi & Sirlantzis (2023), Sensors 23:6103, Table 5
 # "Simplified Model" column, as used for Appendix B (M, C, G; A29-A52).
 # Schema: config/robots/README.md. URDF beside it: regenerate with
-#   PYTHONPATH=src/exo_control python -m exo_control.leg_model urdf \
+#   PYTHONPATH=src/exo_core python -m exo_core.robot urdf \
 #     config/robots/sle_paper.yaml > config/robots/sle_paper.urdf
 #
-# Conventions that reproduce Appendix B (/work/shared/PAPER_NOTES.md):
+# Conventions that reproduce Appendix B (docs/PAPERS.md):
 # - frame offsets -pi/2, 0, +pi/2 of Table 3 (fixed in the code, not configuration);
 # - a3 = 0.235 m (Table 5 prints 0.2356 in the simplified column; Appendix B uses 0.235);
 # - com_m = (a_i / 2 + lcx_i, lcy_i): Table 5 measures lc from the link midpoint;

@@ -5,7 +5,7 @@
 # tracked by Eq. 23 with Kp = diag(80, 80, 50), Kd = diag(12, 12, 2) (Figure 12).
 #
 # The paper prints the reference only as the curves of Figure 13A-C; the text gives
-# no numbers. The targets below are those of PAPER_NOTES.md's numerical check
+# no numbers. The targets below are those of docs/PAPERS.md's numerical check
 # ((20, -40, 10) deg for 3 s, then (-10, -5, -5) deg for 3 s), which reproduces the
 # reported behaviour (error about 1e-6 rad 3 s after each step with Appendix B's G);
 # they are not read off the figure. Signs: docs/CONVENTIONS.md (knee flexion negative).
@@ -14,7 +14,7 @@ type: step
 name: paper_step
 description: >-
   000 paper Figure 13: two 6 s cycles of two 3 s steps from q = 0
-  (targets as in PAPER_NOTES.md; the paper prints no values).
+  (targets as in docs/PAPERS.md; the paper prints no values).
 repeat: 2
 start_from_current: false     # blend to initial_deg first, then step from there
 initial_deg: {hip: 0.0, knee: 0.0, ankle: 0.0}

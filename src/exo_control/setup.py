@@ -35,7 +35,6 @@ setup(
         "console_scripts": [
             "trajectory_supervisor = exo_control.supervisor_node:main",
             "impedance_controller = exo_control.impedance_node:main",
-            "composed_loop = exo_control.composed_loop:main",
             "bringup = exo_control.bringup:main",
             "bag_recorder = exo_control.bag_recorder:main",
             "bag_replay = exo_control.bag_replay:main",

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@exo-stack.invalid">exo-stack maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>exo_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>exo_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -9,7 +9,8 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>exo_msgs</exec_depend>
-  <!-- the leg model (exo_control.leg_model) is shared with the controller -->
+  <exec_depend>exo_core</exec_depend>
+  <!-- composed_loop only: the controller and supervisor nodes composed with the driver -->
   <exec_depend>exo_control</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -21,6 +21,7 @@ setup(
     entry_points={
         "console_scripts": [
             "sim_joint_driver = exo_sim.sim_joint_driver_node:main",
+            "composed_loop = exo_sim.composed_loop:main",
         ],
     },
 )

@@ -90,7 +90,7 @@ def test_scenario_ends_in_hold(paper_run: dict[str, Any]) -> None:
 
 
 def test_figure_13f_error_and_steady_torque(paper_run: dict[str, Any]) -> None:
-    from exo_control.leg_model import LegModel, load_robot
+    from exo_core.robot import LegModel, load_robot
 
     data = paper_run["data"]
     model = LegModel(load_robot(Path(__file__).parents[2] / "config/robots/sle_paper.yaml"))

@@ -70,7 +70,9 @@ def test_every_console_script_is_covered() -> None:
         for exe in console_scripts(pkg)
     }
     # bag_recorder, bag_replay: test_recording.py; composed_loop: bench/loop_timing.py.
-    others = {("exo_control", e) for e in ("bag_recorder", "bag_replay", "composed_loop")}
+    others = {("exo_control", e) for e in ("bag_recorder", "bag_replay")} | {
+        ("exo_sim", "composed_loop")
+    }
     covered = set(NODES) | TOOLS | others
     assert documented == covered
 
@@ -157,7 +159,7 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
     """NaN, wrong length and unknown joint names are refused with a reason, never integrated."""
     from sensor_msgs.msg import JointState
 
-    from exo_control import ros_util
+    from exo_core.ros import util as ros_util
     from exo_msgs.msg import JointTorqueCommand
 
     spec = NODES[("exo_sim", "sim_joint_driver")]

@@ -84,7 +84,7 @@ def start_recording(group: Any, probe: Any, bag: Path, executor: str) -> Any:
     """Start the recorder and a publisher here; return the publisher once matched."""
     from sensor_msgs.msg import JointState
 
-    from exo_control import ros_util
+    from exo_core.ros import util as ros_util
 
     pub = probe.node.create_publisher(JointState, TOPIC, ros_util.LOOP_QOS)
     group.start(recorder(bag, executor))
@@ -207,7 +207,7 @@ def test_replay_at_rate_two(group: Any, probe: Any, store: Typestore, tmp_path: 
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from exo_control import ros_util
+    from exo_core.ros import util as ros_util
     from exo_msgs.msg import JointReference
 
     bag = tmp_path / "bag"

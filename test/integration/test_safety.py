@@ -24,13 +24,15 @@ def realtime(key: tuple[str, str], **extra: str) -> Any:
     return spec.__class__(**{**spec.__dict__, "parameters": params})
 
 
-#: A relaxed real-time loop (200 Hz, 5 ms deadline): this test checks the fault, not the
-#: speed of a loaded test machine (bench/loop_timing.py measures that).
+#: A relaxed real-time loop (200 Hz, 5 ms deadline, a fault after 1 s of misses): this
+#: test checks the fault, not the speed of a loaded test machine (bench/loop_timing.py
+#: measures that). With 40 misses (0.2 s) a stall of the loaded CI machine latched the
+#: fault before the loop had carried any torque, and the test timed out.
 RELAXED = {
     "control_period_s": "0.005",
     "deadline_s": "0.005",
     "arm_after_periods": "20",
-    "max_consecutive_misses": "40",
+    "max_consecutive_misses": "200",
 }
 
 
@@ -38,7 +40,7 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from sensor_msgs.msg import JointState
 
-    from exo_control import ros_util
+    from exo_core.ros import util as ros_util
 
     node = probe.node
     diags: list[Any] = []

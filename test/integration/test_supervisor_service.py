@@ -20,7 +20,7 @@ IDLE, HOLD, STEP_TEST, WALK, FAULT = range(5)
 def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
     from sensor_msgs.msg import JointState
 
-    from exo_control import ros_util
+    from exo_core.ros import util as ros_util
     from exo_msgs.msg import JointReference
 
     spec = NODES[("exo_control", "trajectory_supervisor")]
@@ -97,7 +97,7 @@ def walk_run(
 
 
 def test_walk_tracks_a_gait_inside_the_range_of_motion(walk_run: dict[str, Any]) -> None:
-    from exo_control.leg_model import load_robot
+    from exo_core.robot import load_robot
 
     spec = load_robot(ROBOT)
     lo = np.array([j.position_min_rad for j in spec.joints])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from exo_control.errors import ConfigError, ControlError
+from exo_control.errors import ControlError
 from exo_control.impedance import (
     PAPER_KD_NM_S_PER_RAD,
     PAPER_KP_NM_PER_RAD,
@@ -21,6 +21,7 @@ from exo_control.impedance import (
     lyapunov_v,
     lyapunov_v_dot,
 )
+from exo_core.errors import ConfigError
 
 RNG_SEED = 20230606
 BIG_LIMITS = TorqueLimits.from_values([1e6, 1e6, 1e6])

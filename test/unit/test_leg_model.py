@@ -1,4 +1,4 @@
-"""Tests of exo_control.leg_model and exo_control.anthropometrics.
+"""Tests of exo_core.robot and exo_core.robot.anthropometrics.
 
 Physics is checked with identities (STYLE.md practice 2) and against the paper's own
 printed numbers, transcribed here by hand: Sarajchi & Sirlantzis (2023), Sensors
@@ -18,14 +18,8 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from exo_control.anthropometrics import (
-    FOOTPLATE_LENGTH_M,
-    PAPER_EXO_PARTS,
-    WINTER_SEGMENTS,
-    robot_from_anthropometrics,
-)
-from exo_control.errors import ConfigError, KinematicsError, ModelError
-from exo_control.leg_model import (
+from exo_core.errors import ConfigError, KinematicsError, ModelError
+from exo_core.robot import (
     JOINT_NAMES,
     BodySpec,
     Chain,
@@ -34,9 +28,15 @@ from exo_control.leg_model import (
     combine_bodies,
     dump_robot_yaml,
     load_robot,
-    main,
     robot_from_dict,
     write_urdf,
+)
+from exo_core.robot.__main__ import main
+from exo_core.robot.anthropometrics import (
+    FOOTPLATE_LENGTH_M,
+    PAPER_EXO_PARTS,
+    WINTER_SEGMENTS,
+    robot_from_anthropometrics,
 )
 
 REPO = Path(__file__).resolve().parents[2]
@@ -511,7 +511,7 @@ def test_safe_caps_cover_the_paper_step_test(swing: LegModel, spec: RobotSpec) -
     peaks = np.maximum(
         abs(kp * ref1 + swing.gravity(np.zeros(3))), abs(kp * (ref2 - ref1) + swing.gravity(ref1))
     )
-    np.testing.assert_allclose(peaks, [40.0, 56.0, 13.0], atol=0.6)  # PAPER_NOTES
+    np.testing.assert_allclose(peaks, [40.0, 56.0, 13.0], atol=0.6)  # docs/PAPERS.md
     caps = np.array([j.safe_torque_limit_nm for j in spec.joints])
     assert (caps > peaks).all()
     # Gravity alone never reaches the caps anywhere in the range of motion.

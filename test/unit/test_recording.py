@@ -19,7 +19,6 @@ from rosbags.typesys.store import Typestore
 
 from exo_control import bag_recover
 from exo_control.bag_recover import needs_recovery, recover, recover_bag
-from exo_control.errors import ConfigError
 from exo_control.recording import (
     COMPLETE_KEY,
     SUMMARY_FILE,
@@ -35,6 +34,7 @@ from exo_control.recording import (
 )
 from exo_control.replay import BagSource, Scheduled, play, schedule
 from exo_control.typestore import exo_typestore
+from exo_core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
 MSG_DIR = ROOT / "src" / "exo_msgs" / "msg"

@@ -49,7 +49,7 @@ CAPS_NM = (40.0, 60.0, 20.0)
 class PinocchioLeg:
     """Planar 3-link pendulum about z, hanging along -y at q = 0 (CONVENTIONS frames).
 
-    Link lengths of PAPER_NOTES (0.3011, 0.320201, 0.235) m, child-sized masses.
+    Link lengths of docs/PAPERS.md (0.3011, 0.320201, 0.235) m, child-sized masses.
     """
 
     LENGTHS_M = (0.3011, 0.320201, 0.235)

@@ -1,4 +1,4 @@
-"""Unit tests of exo_sim.timing: deadline monitor, latency percentiles, lockstep clock."""
+"""Unit tests of exo_core.safety.timing: deadline monitor, latency percentiles, lockstep clock."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from exo_sim.errors import SimConfigError, TimingError
-from exo_sim.timing import (
+from exo_core.errors import ConfigError, TimingError
+from exo_core.safety.timing import (
     DeadlineMonitor,
     DeadlineStatus,
     LatencyStats,
@@ -134,7 +134,7 @@ def test_malformed_latency_raises(latency_s: float) -> None:
 def test_monitor_config_validation(
     args: tuple[float, int, float, int], kwargs: dict[str, float], message: str
 ) -> None:
-    with pytest.raises(SimConfigError, match=message):
+    with pytest.raises(ConfigError, match=message):
         DeadlineMonitor(*args, **kwargs)  # type: ignore[arg-type]
 
 
@@ -174,7 +174,7 @@ def test_latency_stats_rejects_bad_samples() -> None:
     stats = LatencyStats(4)
     with pytest.raises(TimingError):
         stats.add(-1.0)
-    with pytest.raises(SimConfigError):
+    with pytest.raises(ConfigError):
         LatencyStats(0)
 
 
@@ -211,14 +211,14 @@ def test_lockstep_clock_sec_nanosec_and_reset() -> None:
 
 @pytest.mark.parametrize("period_s", [0.0, -1e-3, math.nan, 1.5e-10, 1.0000001e-3])
 def test_lockstep_clock_rejects_bad_periods(period_s: float) -> None:
-    with pytest.raises(SimConfigError):
+    with pytest.raises(ConfigError):
         LockstepClock.from_period_s(period_s)
 
 
 def test_latency_summary_of_the_most_recent_samples() -> None:
     import numpy as np
 
-    from exo_sim.timing import LatencyStats
+    from exo_core.safety.timing import LatencyStats
 
     rng = np.random.default_rng(7)
     samples = rng.exponential(1e-3, size=2500)

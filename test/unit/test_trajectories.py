@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exo_control.errors import ConfigError
 from exo_control.trajectories import (
     CLINICAL_TO_CONVENTION_SIGN,
     DEFAULT_MAX_STEP_RAD,
@@ -29,6 +28,7 @@ from exo_control.trajectories import (
     load_scenarios,
     parse_scenario,
 )
+from exo_core.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "config" / "scenarios"

@@ -1,7 +1,7 @@
 """`ros2 run exo_control bag_recorder`: record topics to a rosbag2 bag with rosbags.
 
 Subscribes with `raw=True`, at start, to every chosen topic of the graph it knows
-(`exo_control.interfaces.GRAPH_TOPICS`: type and delivery class, reliable KEEP_ALL
+(`exo_core.interfaces.GRAPH_TOPICS`: type and delivery class, reliable KEEP_ALL
 readers, so a stalled recorder holds its publishers back instead of losing samples);
 other topics are picked up as they appear, with QoS adapted to their publishers and
 adapted again when a publisher that does not fit appears. The serialized bytes are
@@ -54,12 +54,12 @@ from rosbags.interfaces import (
 )
 from std_srvs.srv import Trigger
 
-from exo_control import ros_util
-from exo_control.errors import ConfigError
-from exo_control.interfaces import GRAPH_TOPICS, Delivery
 from exo_control.recording import BagSet, RecorderConfig, RecorderError
-from exo_control.ros_util import describe
 from exo_control.typestore import exo_typestore
+from exo_core.errors import ConfigError
+from exo_core.interfaces import GRAPH_TOPICS, Delivery
+from exo_core.ros import util as ros_util
+from exo_core.ros.util import describe
 
 #: Depth of each discovered topic's raw subscription (declared topics keep all).
 SUBSCRIPTION_DEPTH = 1000

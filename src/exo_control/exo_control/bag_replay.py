@@ -36,7 +36,6 @@ from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
-from exo_control.errors import ConfigError
 from exo_control.replay import (
     BagSource,
     PlayStats,
@@ -47,7 +46,8 @@ from exo_control.replay import (
     schedule,
     validate_timing,
 )
-from exo_control.ros_util import describe, to_stamp
+from exo_core.errors import ConfigError
+from exo_core.ros.util import describe, to_stamp
 
 #: History depth of a volatile replay publisher (one second of a 1 kHz topic).
 REPLAY_DEPTH = 1000

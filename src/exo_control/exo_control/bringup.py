@@ -35,9 +35,10 @@ from typing import Any
 
 import yaml
 
-from exo_control import dds_env, interfaces
-from exo_control.errors import ConfigError
+from exo_control import dds_env
 from exo_control.process_group import BringupError, NodeSpec, ProcessGroup, wait_until
+from exo_core import interfaces
+from exo_core.errors import ConfigError
 
 #: Default time a node gets to come up, s (first start of Python nodes with pinocchio).
 READY_TIMEOUT_S = 60.0
@@ -522,10 +523,17 @@ class Bringup:
             if time.monotonic() > deadline:
                 raise BringupError("the joint driver did not stop after the gate closed")
             before, before_gated = now, now_gated
-        # Topics that stood still too must match exactly; the others (diagnostics, a
-        # real-time controller's stale-state commands) keep going, and the recorder must
-        # have at least what they had sent by now.
-        self.exact = sorted(t for t in now if now[t] == before.get(t))
+        # Loop and state topics that stood still too must match exactly; the others
+        # (diagnostics, which stand still between two looks only by chance; a real-time
+        # controller's stale-state commands) keep going, and the recorder must have at
+        # least what they had sent by now.
+        self.exact = sorted(
+            t
+            for t in now
+            if now[t] == before.get(t)
+            and (info := interfaces.GRAPH_TOPICS.get(t)) is not None
+            and info.delivery is not interfaces.Delivery.EVENTS
+        )
         self.published = now
         # Wait until the recorder has received what was published, or until it stops
         # making progress (what is missing then is reported by verify_recording).

@@ -11,7 +11,7 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
-from exo_control.errors import ConfigError
+from exo_core.errors import ConfigError
 
 #: Domain IDs a test run may pick (ROS 2 allows 0-101 with the default port mapping;
 #: 0 is left to interactive use).

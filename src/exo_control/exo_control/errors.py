@@ -1,22 +1,16 @@
-"""Exceptions of exo_control, raised at the boundary with a message that helps."""
+"""Exceptions of exo_control, raised at the boundary with a message that helps.
+
+Every one derives from `exo_core.errors.ExoError`; the errors shared with the other
+packages (ConfigError, ModelError, KinematicsError) live in exo_core.
+"""
 
 from __future__ import annotations
 
-
-class ExoControlError(Exception):
-    """Base class of every error raised by exo_control."""
+from exo_core.errors import ExoError
 
 
-class ConfigError(ExoControlError):
-    """A robot, gain, limit or scenario file is missing, malformed or out of range."""
-
-
-class ModelError(ExoControlError):
-    """The leg model was asked for something it cannot give (bad posture, size, frame)."""
-
-
-class KinematicsError(ModelError):
-    """A foot pose is out of reach, or a kinematic input is not finite."""
+class ExoControlError(ExoError):
+    """Base class of the errors only exo_control raises."""
 
 
 class ControlError(ExoControlError):

@@ -38,7 +38,8 @@ from typing import NamedTuple, NoReturn, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from exo_control.errors import ConfigError, ControlError
+from exo_control.errors import ControlError
+from exo_core.errors import ConfigError
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -53,7 +54,7 @@ PAPER_KD_NM_S_PER_RAD: tuple[float, float, float] = (12.0, 12.0, 2.0)
 # Default gain ceilings (configuration may narrow or widen them). The ankle damping
 # ceiling is low on purpose: with the paper's foot inertia (about 1.3e-3 kg·m² in the
 # simplified model) the ankle's fast pole is near -Kd/I = -1.5e3 1/s with Kd = 2, and a
-# 1 kHz loop stays stable only while Kd * dt / I < 2 (PAPER_NOTES, loop-rate table).
+# 1 kHz loop stays stable only while Kd * dt / I < 2 (docs/PAPERS.md, loop-rate table).
 DEFAULT_KP_MAX_NM_PER_RAD: tuple[float, float, float] = (300.0, 300.0, 150.0)
 DEFAULT_KD_MAX_NM_S_PER_RAD: tuple[float, float, float] = (30.0, 30.0, 3.0)
 

@@ -28,8 +28,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from exo_control import interfaces, ros_util
-from exo_control.errors import ConfigError, ControlError
+from exo_control.errors import ControlError
 from exo_control.impedance import (
     ControllerConfig,
     ControlStatus,
@@ -39,7 +38,10 @@ from exo_control.impedance import (
     TorqueParts,
     is_fresh,
 )
-from exo_control.leg_model import LegModel, load_robot
+from exo_core import interfaces
+from exo_core.errors import ConfigError
+from exo_core.robot import LegModel, load_robot
+from exo_core.ros import util as ros_util
 from exo_msgs.msg import JointReference, JointTorqueCommand
 
 NS = 1e-9

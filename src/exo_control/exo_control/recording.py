@@ -49,7 +49,8 @@ from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys.store import Typestore
 
-from exo_control.errors import ConfigError, ExoControlError
+from exo_control.errors import ExoControlError
+from exo_core.errors import ConfigError
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 #: File beside metadata.yaml with the per-topic counts and stamp gaps of one bag.

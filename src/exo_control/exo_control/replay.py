@@ -25,7 +25,7 @@ from typing import Generic, NamedTuple, TypeVar
 from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import Reader
 
-from exo_control.errors import ConfigError
+from exo_core.errors import ConfigError
 
 T = TypeVar("T")
 

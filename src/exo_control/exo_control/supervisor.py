@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from exo_control.errors import ConfigError, ControlError, TransitionError
+from exo_control.errors import ControlError, TransitionError
 from exo_control.trajectories import (
     DEFAULT_MAX_STEP_RAD,
     CadenceRampIn,
@@ -51,6 +51,7 @@ from exo_control.trajectories import (
     clip_sample,
     rest_sample,
 )
+from exo_core.errors import ConfigError
 
 N_JOINTS = 3
 

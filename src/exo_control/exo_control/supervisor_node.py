@@ -21,11 +21,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from exo_control import dds_env, interfaces, ros_util
-from exo_control.errors import ConfigError, ControlError
-from exo_control.leg_model import load_robot
+from exo_control import dds_env
+from exo_control.errors import ControlError
 from exo_control.supervisor import Mode, Supervisor, SupervisorConfig
 from exo_control.trajectories import RangeOfMotion, Scenario, load_scenario
+from exo_core import interfaces
+from exo_core.errors import ConfigError
+from exo_core.robot import load_robot
+from exo_core.ros import util as ros_util
 from exo_msgs.msg import JointReference
 from exo_msgs.msg import SupervisorState as SupervisorStateMsg
 from exo_msgs.srv import SetMode

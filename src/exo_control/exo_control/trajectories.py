@@ -34,7 +34,7 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from exo_control.errors import ConfigError
+from exo_core.errors import ConfigError
 
 FloatArray = npt.NDArray[np.float64]
 

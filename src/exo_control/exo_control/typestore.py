@@ -16,7 +16,7 @@ from typing import Any
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from exo_control.errors import ConfigError
+from exo_core.errors import ConfigError
 
 EXO_MSGS_PACKAGE = "exo_msgs"
 

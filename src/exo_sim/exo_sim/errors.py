@@ -6,8 +6,10 @@ errors in one place and go to its safe state (zero torque, diagnostic ERROR).
 
 from __future__ import annotations
 
+from exo_core.errors import ConfigError, ExoError
 
-class SimError(Exception):
+
+class SimError(ExoError):
     """Base class of every error raised by exo_sim.
 
     Raised directly when the plant cannot continue: the integration produced a
@@ -15,7 +17,7 @@ class SimError(Exception):
     """
 
 
-class SimConfigError(SimError):
+class SimConfigError(SimError, ConfigError):
     """A plant, limit, watchdog or deadline-monitor setting is missing or out of range."""
 
 
@@ -38,7 +40,3 @@ class CommandRejected(SimError):  # noqa: N818 (the name the driver API uses)
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
         self.reason = reason
-
-
-class TimingError(SimError):
-    """A latency or clock value handed to the timing helpers is malformed (negative, NaN)."""

@@ -4,7 +4,7 @@ The plant integrates the coupled child and exoskeleton leg,
 ``M(q) qdd + C(q, qd) qd + G(q) = u`` (000 paper, Eq. 16), through its forward
 dynamics ``qdd = M(q)^-1 (u - C(q, qd) qd - G(q))`` (Eq. 20), with the torque
 command held constant over one control period (zero-order hold) and integrated in
-substeps (0.1 ms by default, the step PAPER_NOTES.md used for its loop-rate table).
+substeps (0.1 ms by default, the step docs/PAPERS.md used for its loop-rate table).
 
 Around the dynamics it models what the real drive and the mechanism impose:
 
@@ -60,7 +60,7 @@ body mass, 000 paper Section 2.2 (N·m/kg). A basis for a child-safe torque cap.
 class DynamicsModel(Protocol):
     """What the plant needs from a leg model: its forward dynamics (Eq. 20).
 
-    ``exo_control.leg_model.LegModel`` satisfies it; tests use small stand-ins. The
+    ``exo_core.robot.LegModel`` satisfies it; tests use small stand-ins. The
     parameters are positional-only so implementations may name them as they like.
     """
 
@@ -270,7 +270,7 @@ class PlantConfig:
         joint_names: Joint names in model order (CONVENTIONS: hip, knee, ankle).
         limits: One JointLimits per joint, same order.
         dt_s: Control period (s); the command is held over it. A whole number of ns.
-        substeps: Integration substeps per period (10 gives the 0.1 ms of PAPER_NOTES).
+        substeps: Integration substeps per period (10 gives the 0.1 ms of docs/PAPERS.md).
         command_timeout_s: Age after which the watchdog drops a command to zero torque
             (s); at least one period.
         stop_restitution: Coefficient of restitution of the hard stops, in [0, 1):

@@ -38,9 +38,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
-from exo_control import interfaces, ros_util
-from exo_control.errors import ConfigError
-from exo_control.leg_model import LegModel, load_robot
+from exo_core import interfaces
+from exo_core.errors import ConfigError
+from exo_core.robot import LegModel, load_robot
+from exo_core.ros import util as ros_util
+from exo_core.safety.timing import DeadlineMonitor, DeadlineStatus, LatencyStats, LatencySummary
 from exo_msgs.msg import JointTorqueCommand
 from exo_sim.errors import CommandRejected, SimError
 from exo_sim.plant import (
@@ -50,14 +52,13 @@ from exo_sim.plant import (
     SimulatedLeg,
     validate_command,
 )
-from exo_sim.timing import DeadlineMonitor, DeadlineStatus, LatencyStats, LatencySummary
 
 NS = 1_000_000_000
 #: Latency samples the once-a-second diagnostic summarises (2 s at 1 kHz).
 DIAG_LATENCY_SAMPLES = 2000
 #: Wall time between republications of a state nobody answered yet (lockstep start-up).
 LOCKSTEP_REPUBLISH_S = 0.1
-#: Latency bound under which the loop is safe with the paper's gains (PAPER_NOTES.md), s;
+#: Latency bound under which the loop is safe with the paper's gains (docs/PAPERS.md), s;
 #: the timing report gives the share of periods answered within it beside the deadline's.
 SAFE_LATENCY_S = 0.0005
 #: Highest SCHED_FIFO priority the thread-placement parameters accept (Linux: 1..99).
@@ -964,7 +965,7 @@ def _sleep_until(t_monotonic: float) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of `ros2 run exo_sim sim_joint_driver`."""
-    return ros_util.run_node(SimJointDriver, args, config_errors=(ConfigError, SimError))
+    return ros_util.run_node(SimJointDriver, args)
 
 
 if __name__ == "__main__":

@@ -57,7 +57,8 @@ from exo_control.analysis.series import (
     SupervisorSeries,
     TorqueCommandSeries,
 )
-from exo_control.errors import AnalysisError, ConfigError
+from exo_control.errors import AnalysisError
+from exo_core.errors import ConfigError
 
 #: Called with (messages read, messages expected) while reading.
 ProgressCallback = Callable[[int, int], None]

@@ -2,7 +2,7 @@
 
 In real-time mode the driver publishes the joint state each control period and expects
 the controller's torque command, computed from that state, back within the period.
-PAPER_NOTES.md (loop-rate and delay table, the paper's gains Kp = 80, 80, 50 and
+docs/PAPERS.md (loop-rate and delay table, the paper's gains Kp = 80, 80, 50 and
 Kd = 12, 12, 2 of Section 6): at 1 ms with 0 to 0.5 ms of state-to-command latency the
 error settles to about 1e-9 rad; with one full period of latency the loop oscillates,
 with two it diverges. A streak of missed deadlines is therefore a safety fault, not a
@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from exo_sim.errors import SimConfigError, TimingError
+from exo_core.errors import ConfigError, TimingError
 
 NS_PER_S = 1_000_000_000
 """Nanoseconds per second."""
@@ -69,10 +69,10 @@ class LatencyStats:
             capacity: Number of most recent samples kept; positive.
 
         Raises:
-            SimConfigError: If capacity is not a positive integer.
+            ConfigError: If capacity is not a positive integer.
         """
         if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
-            raise SimConfigError(f"capacity must be a positive integer, got {capacity!r}")
+            raise ConfigError(f"capacity must be a positive integer, got {capacity!r}")
         self._buf_s = np.zeros(capacity)
         self._capacity = capacity
         self._next = 0
@@ -191,32 +191,30 @@ class DeadlineMonitor:
             max_miss_ratio: Tolerated fraction of misses over the window, in [0, 1].
             window: Number of recent periods the miss ratio is computed over, positive.
             deadline_s: Latency bound of an on-time command (s), in (0, period_s];
-                period_s if None. PAPER_NOTES: up to 0.5 ms at a 1 ms period is safe.
+                period_s if None. docs/PAPERS.md: up to 0.5 ms at a 1 ms period is safe.
             latency_capacity: Samples kept by :attr:`latency`; ``window`` if None.
 
         Raises:
-            SimConfigError: If a parameter is out of range.
+            ConfigError: If a parameter is out of range.
         """
         if not (math.isfinite(period_s) and period_s > 0.0):
-            raise SimConfigError(f"period_s must be positive and finite, got {period_s}")
+            raise ConfigError(f"period_s must be positive and finite, got {period_s}")
         if (
             isinstance(max_consecutive_misses, bool)
             or not isinstance(max_consecutive_misses, int)
             or max_consecutive_misses < 0
         ):
-            raise SimConfigError(
+            raise ConfigError(
                 f"max_consecutive_misses must be a non-negative integer, "
                 f"got {max_consecutive_misses!r}"
             )
         if not (math.isfinite(max_miss_ratio) and 0.0 <= max_miss_ratio <= 1.0):
-            raise SimConfigError(f"max_miss_ratio must be in [0, 1], got {max_miss_ratio}")
+            raise ConfigError(f"max_miss_ratio must be in [0, 1], got {max_miss_ratio}")
         if isinstance(window, bool) or not isinstance(window, int) or window < 1:
-            raise SimConfigError(f"window must be a positive integer, got {window!r}")
+            raise ConfigError(f"window must be a positive integer, got {window!r}")
         deadline = period_s if deadline_s is None else deadline_s
         if not (math.isfinite(deadline) and 0.0 < deadline <= period_s):
-            raise SimConfigError(
-                f"deadline_s must be in (0, period_s={period_s}], got {deadline_s}"
-            )
+            raise ConfigError(f"deadline_s must be in (0, period_s={period_s}], got {deadline_s}")
         self._period_s = period_s
         self._deadline_s = deadline
         self._max_streak = max_consecutive_misses
@@ -337,11 +335,11 @@ class LockstepClock:
             start_ns: Initial time (ns), non-negative.
 
         Raises:
-            SimConfigError: If a value is not an integer in range.
+            ConfigError: If a value is not an integer in range.
         """
         for name, value, minimum in (("period_ns", period_ns, 1), ("start_ns", start_ns, 0)):
             if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                raise SimConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+                raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
         self._period_ns = period_ns
         self._start_ns = start_ns
         self._now_ns = start_ns
@@ -351,13 +349,13 @@ class LockstepClock:
         """Build a clock whose period is ``period_s`` rounded to whole nanoseconds.
 
         Raises:
-            SimConfigError: If the period is not positive or not a whole number of ns.
+            ConfigError: If the period is not positive or not a whole number of ns.
         """
         if not (math.isfinite(period_s) and period_s > 0.0):
-            raise SimConfigError(f"period_s must be positive and finite, got {period_s}")
+            raise ConfigError(f"period_s must be positive and finite, got {period_s}")
         period_ns = round(period_s * NS_PER_S)
         if period_ns < 1 or abs(period_s * NS_PER_S - period_ns) > 1e-3:
-            raise SimConfigError(f"period_s must be a whole number of nanoseconds, got {period_s}")
+            raise ConfigError(f"period_s must be a whole number of nanoseconds, got {period_s}")
         return cls(period_ns, start_ns)
 
     @property
@@ -388,7 +386,7 @@ class LockstepClock:
         """Go back to ``start_ns`` (the construction time if None)."""
         if start_ns is not None:
             if isinstance(start_ns, bool) or not isinstance(start_ns, int) or start_ns < 0:
-                raise SimConfigError(f"start_ns must be an integer >= 0, got {start_ns!r}")
+                raise ConfigError(f"start_ns must be an integer >= 0, got {start_ns!r}")
             self._start_ns = start_ns
         self._now_ns = self._start_ns
 

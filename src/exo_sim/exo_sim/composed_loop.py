@@ -1,4 +1,4 @@
-"""`ros2 run exo_control composed_loop`: the 1 kHz loop's three nodes in one process.
+"""`ros2 run exo_sim composed_loop`: the 1 kHz loop's three nodes in one process.
 
 ROS 2 composition for rclpy: the simulated joint driver (`exo_sim.sim_joint_driver_node.
 SimJointDriver`), the impedance controller (`ImpedanceControllerNode`) and the trajectory
@@ -17,7 +17,7 @@ the same name and is dropped with a log line.
 
 `EXO_COMPOSED_NODES` may name a subset of the three (the others then run as their own
 executables). The executor is chosen as for every node (`EXO_EXECUTOR`: `single` or `events`, see
-`exo_control.ros_util.run_node`); `EXO_GC=freeze` freezes the start-up objects.
+`exo_core.ros.util.run_node`); `EXO_GC=freeze` freezes the start-up objects.
 See docs/LOOP_TIMING.md for what composition does to the loop's timing.
 """
 
@@ -31,8 +31,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from exo_control import ros_util
-from exo_control.errors import ConfigError, ExoControlError
+from exo_core.errors import ConfigError, ExoError
+from exo_core.ros import util as ros_util
 
 #: The loop's nodes, in construction order: the driver last, so that its states (it
 #: starts publishing in its constructor) find the controller and supervisor in place.
@@ -104,9 +104,7 @@ def _node_classes() -> dict[str, Callable[[], Node]]:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of `ros2 run exo_control composed_loop`; exit code 2 on a config error."""
-    from exo_sim.errors import SimError
-
+    """Entry point of `ros2 run exo_sim composed_loop`; exit code 2 on a config error."""
     argv, dropped = strip_global_node_remap(sys.argv if args is None else args)
     rclpy.init(args=argv)
     nodes: list[Node] = []
@@ -133,7 +131,7 @@ def main(args: list[str] | None = None) -> int:
         ros_util.spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ExoControlError, SimError) as exc:
+    except ExoError as exc:
         print(f"composed_loop: error: {exc}", file=sys.stderr)
         code = 2
     finally:

@@ -22,8 +22,8 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from exo_control import interfaces
-from exo_control.errors import ConfigError, ExoControlError
+from exo_core import interfaces
+from exo_core.errors import ConfigError, ExoError
 
 #: Benchmark knob (bench/loop_timing.py --sub-depth, docs/LOOP_TIMING.md): the depth of
 #: LOOP_QOS, read once at import; unset keeps 1.
@@ -185,7 +185,7 @@ def spin(executor: Any) -> None:
     """Spin `executor` until shutdown.
 
     The EventsExecutor is driven through spin_once: its spin() busy-loops without serving
-    callbacks with this rclpy (TOOLCHAIN_NOTES.md). A RuntimeError raised after the
+    callbacks with this rclpy (docs/TOOLCHAIN.md). A RuntimeError raised after the
     context was shut down (a take racing the shutdown) ends the spin quietly.
     """
     try:
@@ -237,7 +237,7 @@ def run_node(
     factory: Callable[[], Node],
     args: list[str] | None = None,
     executor_factory: Callable[[], Any] | None = None,
-    config_errors: tuple[type[Exception], ...] = (ExoControlError,),
+    config_errors: tuple[type[Exception], ...] = (ExoError,),
 ) -> int:
     """The standard `main()`: init, build the node, spin, shut down cleanly.
 

@@ -11,7 +11,7 @@ Exoskeleton parts are those of Sarajchi & Sirlantzis (2023), Sensors 23:6103: ma
 from Table 4 (SLE column). The paper prints the exoskeleton's centre of mass and
 inertia only combined with the user (Table 5, Detailed model), so each exoskeleton part
 is taken at the coupled link's centre of mass with the share of Izz proportional to
-its mass (:func:`exo_control.leg_model.split_coupled`). The telescopic tubes keep their
+its mass (:func:`exo_core.robot.split_coupled`). The telescopic tubes keep their
 mass when lengthened (same parts, less overlap): a part keeps its mass, its centre of
 mass moves with the link length and its Izz scales with the length squared. The
 footplate has a fixed length (23.5 cm, Table 1), so the foot part is not scaled.
@@ -23,8 +23,8 @@ import math
 from collections.abc import Mapping
 from typing import Final, NamedTuple
 
-from exo_control.errors import ConfigError
-from exo_control.leg_model import (
+from exo_core.errors import ConfigError
+from exo_core.robot.spec import (
     LINK_NAMES,
     SCHEMA_VERSION,
     BodySpec,
@@ -278,7 +278,7 @@ def child_robot_yaml(
         upper_leg_m, lower_leg_m, body_mass_kg, foot_length_m=foot_length_m, name=name
     )
     command = (
-        f"python -m exo_control.leg_model child --upper-leg-m {upper_leg_m!r} "
+        f"python -m exo_core.robot child --upper-leg-m {upper_leg_m!r} "
         f"--lower-leg-m {lower_leg_m!r} --body-mass-kg {body_mass_kg!r}"
     )
     if foot_length_m is not None:

@@ -1,0 +1,1 @@
+"""Safety primitives shared by every driver (ROS-free)."""
