@@ -389,8 +389,8 @@ class Bench:
         Returns:
             Why the scenario could not be started ('' if it runs), and the faults seen.
         """
-        from exo_control.bringup import MODE_HOLD, MODE_IDLE, MODE_WALK
         from exo_control.errors import BringupError
+        from exo_core.interfaces import Mode
 
         faults: list[str] = []
         error = ""
@@ -404,10 +404,10 @@ class Bench:
             try:
                 state = self.probe.last_state
                 if state is not None and state.mode_name == "FAULT":
-                    self.probe.set_mode(MODE_IDLE)
-                self.probe.set_mode(MODE_HOLD)
+                    self.probe.set_mode(Mode.IDLE)
+                self.probe.set_mode(Mode.HOLD)
                 if scenario_file is not None:
-                    self.probe.set_mode(MODE_WALK, str(scenario_file))
+                    self.probe.set_mode(Mode.WALK, str(scenario_file))
             except BringupError as exc:
                 error = str(exc)
                 self._spin_for(1.0)

@@ -32,9 +32,10 @@ sys.path.insert(0, str(ROOT / "src" / "exo_control"))
 
 import yaml  # noqa: E402
 
-from exo_control.bringup import MODE_HOLD, Bringup, RunOptions  # noqa: E402
+from exo_control.bringup import Bringup, RunOptions  # noqa: E402
 from exo_control.process_group import wait_until  # noqa: E402
 from exo_control.recording import SUMMARY_FILE  # noqa: E402
+from exo_core.interfaces import Mode  # noqa: E402
 
 #: A process that keeps one core busy (pure Python, no I/O), at normal priority.
 BURNER = "import time\nwhile True:\n    pass\n"
@@ -77,7 +78,7 @@ def main() -> int:
         probe = bringup.probe
         assert probe is not None
         wait_until(lambda: probe.last_state is not None, 30.0, "the supervisor", probe.spin)
-        probe.set_mode(MODE_HOLD)
+        probe.set_mode(Mode.HOLD)
         burners = [subprocess.Popen([sys.executable, "-c", BURNER]) for _ in range(args.load)]
         if args.stall > 0:
             procs = bringup.group.processes

@@ -9,13 +9,14 @@ import pytest
 
 from exo_control.analysis import metrics as m
 from exo_control.analysis.plots import envelope
-from exo_control.analysis.series import DiagnosticSample, GaitPhaseId
+from exo_control.analysis.series import DiagnosticSample
+from exo_core.interfaces import GaitPhase
 
 LOADING, MID, TERMINAL, SWING = (
-    GaitPhaseId.LOADING,
-    GaitPhaseId.MID_STANCE,
-    GaitPhaseId.TERMINAL_STANCE,
-    GaitPhaseId.SWING,
+    GaitPhase.LOADING,
+    GaitPhase.MID_STANCE,
+    GaitPhase.TERMINAL_STANCE,
+    GaitPhase.SWING,
 )
 
 

@@ -26,6 +26,7 @@ from exo_control.trajectories import (
     StepSegment,
     load_scenarios,
 )
+from exo_core.interfaces import GaitPhase
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = load_scenarios(REPO / "config" / "scenarios")
@@ -248,7 +249,7 @@ def test_walk_starts_smoothly_and_stops_smoothly():
     assert sup.snapshot().cycle_count >= 3
     # During the walk the gait phase is reported.
     walking = [s for t, s in trace if 4.0 < t < 8.0]
-    assert {s.gait_phase for s in walking} == {0, 1}
+    assert {s.gait_phase for s in walking} == set(GaitPhase) - {GaitPhase.UNKNOWN}
 
 
 def test_walk_with_cycles_stops_at_heel_strike_by_itself():

@@ -14,7 +14,6 @@ from exo_control.trajectories import (
     JOINT_NAMES,
     WINTER_APPROX_KEYPOINTS_DEG,
     CadenceRampIn,
-    GaitPhase,
     GaitReference,
     GaitScenario,
     RangeOfMotion,
@@ -29,6 +28,7 @@ from exo_control.trajectories import (
     parse_scenario,
 )
 from exo_core.errors import ConfigError
+from exo_core.interfaces import STANCE_PHASES, GaitPhase
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "config" / "scenarios"
@@ -343,12 +343,14 @@ def test_gait_amplitude_scale_about_standing():
 
 def test_gait_phase():
     gait = GaitReference(2.0)
-    assert gait.phase(0.0) == (0.0, GaitPhase.STANCE)
-    assert gait.phase(1.19)[1] is GaitPhase.STANCE
+    assert gait.phase(0.0) == (0.0, GaitPhase.LOADING)
+    assert gait.phase(0.5)[1] is GaitPhase.MID_STANCE
+    assert gait.phase(1.19)[1] is GaitPhase.TERMINAL_STANCE
+    assert gait.phase(1.19)[1] in STANCE_PHASES
     assert gait.phase(1.2)[1] is GaitPhase.SWING
     assert gait.phase(3.9)[1] is GaitPhase.SWING
     s = gait.sample(4.5)
-    assert s.gait_phase is GaitPhase.STANCE
+    assert s.gait_phase is GaitPhase.MID_STANCE
     assert s.phase_fraction == pytest.approx(0.25)
     assert s.cycle_index == 2
 

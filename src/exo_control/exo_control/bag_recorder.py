@@ -56,6 +56,7 @@ from std_srvs.srv import Trigger
 
 from exo_control.recording import BagSet, RecorderConfig, RecorderError
 from exo_control.typestore import exo_typestore
+from exo_core import interfaces
 from exo_core.errors import ConfigError
 from exo_core.interfaces import GRAPH_TOPICS, Delivery
 from exo_core.ros import util as ros_util
@@ -251,9 +252,9 @@ class BagRecorderNode(Node):
         self._writer = threading.Thread(target=self._drain, name="bag-writer", daemon=True)
         if not bool(self.get_parameter("start_paused").value):
             self.get_logger().info(f"recording to {self.bags.open()}")
-        self.create_service(Trigger, "/exo/recorder/start", self._on_start)
-        self.create_service(Trigger, "/exo/recorder/stop", self._on_stop)
-        self.create_service(Trigger, "/exo/recorder/split", self._on_split)
+        self.create_service(Trigger, interfaces.RECORDER_START, self._on_start)
+        self.create_service(Trigger, interfaces.RECORDER_STOP, self._on_stop)
+        self.create_service(Trigger, interfaces.RECORDER_SPLIT, self._on_split)
         ros_util.serve_topic_status(self, received=lambda: dict(self.received))
         self._declare_known_topics()
         self._writer.start()

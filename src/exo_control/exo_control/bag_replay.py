@@ -46,12 +46,13 @@ from exo_control.replay import (
     schedule,
     validate_timing,
 )
+from exo_core import interfaces
 from exo_core.errors import ConfigError
 from exo_core.ros.util import describe, to_stamp
 
 #: History depth of a volatile replay publisher (one second of a 1 kHz topic).
 REPLAY_DEPTH = 1000
-CLOCK_TOPIC = "/clock"
+CLOCK_TOPIC = interfaces.CLOCK
 #: How long the end of a playback waits for reliable subscribers to acknowledge, s.
 ACK_TIMEOUT_S = 5.0
 #: Period at which a waiting playback looks at its publishers' subscription counts, s.

@@ -39,6 +39,7 @@ from exo_control import dds_env
 from exo_control.process_group import BringupError, NodeSpec, ProcessGroup, wait_until
 from exo_core import interfaces
 from exo_core.errors import ConfigError
+from exo_core.interfaces import Mode
 
 #: Default time a node gets to come up, s (first start of Python nodes with pinocchio).
 READY_TIMEOUT_S = 60.0
@@ -47,7 +48,7 @@ DEFAULT_WALK_S = 10.0
 #: Topics the recorder takes by default: everything the graph publishes.
 DEFAULT_RECORD_TOPICS = tuple(interfaces.GRAPH_TOPICS)
 #: The joint driver's start gate (std_srvs/SetBool) and the parameter that closes it at start.
-GATE_SERVICE = "/exo/driver/gate"
+GATE_SERVICE = interfaces.DRIVER_GATE
 GATE_PARAMETER = "start_gated"
 #: File the bringup writes into the bag directory: the publishers' own counts at the end.
 PUBLISHER_COUNTS_FILE = "publisher_counts.yaml"
@@ -58,9 +59,6 @@ SETTLE_TIMEOUT_S = 60.0
 STALL_TIMEOUT_S = 3.0
 #: Interval between two looks at the publishers' counts while waiting for quiet, s.
 QUIET_POLL_S = 0.2
-#: Mode names of exo_msgs/SupervisorState (MODE_*), by value.
-MODE_IDLE, MODE_HOLD, MODE_STEP_TEST, MODE_WALK, MODE_FAULT = range(5)
-MODE_NAMES = {"idle": 0, "hold": 1, "step_test": 2, "walk": 3, "fault": 4}
 
 
 @dataclass(frozen=True)
@@ -215,8 +213,10 @@ class GraphProbe:
         self.last_state: Any = None
         self.states_seen = 0
         qos = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(SupervisorState, "/exo/supervisor_state", self._on_state, qos)
-        self._set_mode = self.node.create_client(SetMode, "/exo/set_mode")
+        self.node.create_subscription(
+            SupervisorState, interfaces.SUPERVISOR_STATE, self._on_state, qos
+        )
+        self._set_mode = self.node.create_client(SetMode, interfaces.SET_MODE)
         self._SetMode = SetMode
         self._clients: dict[str, Any] = {}
 
@@ -404,7 +404,7 @@ class Bringup:
                     "output": str(self.bag_path),
                     "topics": "[" + ",".join(self.options.record_topics) + "]",
                 },
-                services=("/exo/recorder/stop", "/bag_recorder/topic_status"),
+                services=(interfaces.RECORDER_STOP, "/bag_recorder/topic_status"),
             )
             self.group.start(recorder)
             self.wait_ready([recorder])
@@ -590,7 +590,7 @@ class Bringup:
         assert self.probe is not None and self.scenario_file is not None
         probe = self.probe
         mode_name = str(_scenario_mode(self.scenario_file))
-        mode = MODE_NAMES[mode_name]
+        mode = Mode[mode_name.upper()]
         # The supervisor takes a mode once it has seen a joint state (it then publishes
         # its own state): right after the gate opened that may be a few ms away.
         wait_until(
@@ -600,7 +600,7 @@ class Bringup:
             probe.spin,
             self.group.check_alive,
         )
-        probe.set_mode(MODE_HOLD)
+        probe.set_mode(Mode.HOLD)
         probe.set_mode(mode, str(self.scenario_file))
         timeout = self.options.scenario_timeout_s or 600.0
 
@@ -616,12 +616,12 @@ class Bringup:
         )
         t0 = _stamp_s(probe.last_state)
         duration = self.options.duration_s
-        if mode == MODE_WALK and duration is None and not _gait_cycles(self.scenario_file):
+        if mode == Mode.WALK and duration is None and not _gait_cycles(self.scenario_file):
             duration = DEFAULT_WALK_S
 
         def finished() -> bool:
             state = probe.last_state
-            if state.mode == MODE_FAULT:
+            if state.mode == Mode.FAULT:
                 raise BringupError(f"the supervisor faulted: {state.fault_reason}")
             if state.mode != mode:
                 return True

@@ -30,7 +30,6 @@ Safety behaviour:
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple, NoReturn, Protocol
@@ -40,11 +39,13 @@ import numpy.typing as npt
 
 from exo_control.errors import ControlError
 from exo_core.errors import ConfigError
+from exo_core.interfaces import ControlStatus
+from exo_core.joints import SLE_JOINT_NAMES
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
-JOINT_NAMES: tuple[str, str, str] = ("hip", "knee", "ankle")
+JOINT_NAMES: tuple[str, ...] = SLE_JOINT_NAMES
 N_JOINTS = 3
 
 # Section 6 / Figure 12 of the 000 paper.
@@ -283,18 +284,6 @@ def is_fresh(stamp_s: float | None, now_s: float, timeout_s: float) -> bool:
     if stamp_s is None or not math.isfinite(stamp_s):
         return False
     return abs(now_s - stamp_s) <= timeout_s
-
-
-class ControlStatus(enum.IntEnum):
-    """Why the controller produced what it produced (values go into a message)."""
-
-    ACTIVE = 0  # full PD + gravity
-    RAMPING = 1  # PD ramping in after start-up, a stale period or a gain change
-    REFERENCE_MISSING = 2  # no reference: gravity only
-    REFERENCE_STALE = 3  # reference older than its timeout: gravity only
-    STATE_STALE = 4  # joint state stale: gravity of the last valid posture
-    NO_STATE = 5  # no valid joint state ever: zero torque
-    SAFE_OUTPUT = 6  # caller asked for the safe command after an error
 
 
 STATUS_REASONS: dict[ControlStatus, str] = {

@@ -39,7 +39,8 @@ from exo_control.impedance import (
     is_fresh,
 )
 from exo_core import interfaces
-from exo_core.errors import ConfigError
+from exo_core.errors import ConfigError, JointOrderError
+from exo_core.joints import JointOrder
 from exo_core.robot import LegModel, load_robot
 from exo_core.ros import util as ros_util
 from exo_msgs.msg import JointReference, JointTorqueCommand
@@ -69,8 +70,9 @@ class ImpedanceControllerNode(Node):
         self.sync_timeout_s = float(p("reference_sync_timeout_s").value)
 
         # Latest inputs, stored by the callbacks.
-        self._state_index: list[int] | None = None
-        self._ref_index: list[int] | None = None
+        # One per topic: each caches the order its topic's messages come in.
+        self._state_order = JointOrder(self.names)
+        self._ref_order = JointOrder(self.names)
         self._ref_q: Any = None
         self._ref_qd: Any = None
         self._ref_stamp_ns: int | None = None
@@ -98,9 +100,11 @@ class ImpedanceControllerNode(Node):
             self, ros_util.DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
         )
         ros_util.serve_topic_status(self, [self.cmd_pub, self.diag_pub])
-        self.create_subscription(JointState, "/exo/joint_states", self._on_state, ros_util.LOOP_QOS)
         self.create_subscription(
-            JointReference, "/exo/joint_reference", self._on_reference, ros_util.LOOP_QOS
+            JointState, interfaces.JOINT_STATES, self._on_state, ros_util.LOOP_QOS
+        )
+        self._ref_sub = self.create_subscription(
+            JointReference, interfaces.JOINT_REFERENCE, self._on_reference, ros_util.LOOP_QOS
         )
         state_timeout = self.controller.config.state_timeout_s
         self.create_timer(min(state_timeout / 2.0, 0.05), self._watchdog)
@@ -278,20 +282,15 @@ class ImpedanceControllerNode(Node):
             self._compute(state)
 
     def _store_reference(self, msg: JointReference) -> str:
-        if self._ref_index is None or [msg.name[i] for i in self._ref_index] != self.names:
-            index = ros_util.index_map(list(msg.name), self.names)
-            if isinstance(index, str):
-                return index
-            self._ref_index = index
-        n = len(self.names)
-        if len(msg.position) != n or len(msg.velocity) not in (0, n):
-            return f"{len(msg.position)} positions / {len(msg.velocity)} velocities for {n} joints"
-        q = np.asarray(msg.position, dtype=float)[self._ref_index]
-        qd = (
-            np.asarray(msg.velocity, dtype=float)[self._ref_index]
-            if len(msg.velocity)
-            else np.zeros(n)
-        )
+        try:
+            q = self._ref_order.take(msg.name, msg.position, "position")
+            qd = (
+                self._ref_order.take(msg.name, msg.velocity, "velocity")
+                if len(msg.velocity)
+                else np.zeros(len(self.names))
+            )
+        except JointOrderError as exc:
+            return exc.reason
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             return "non-finite position or velocity"
         self._ref_q, self._ref_qd = q, qd
@@ -305,9 +304,15 @@ class ImpedanceControllerNode(Node):
         self._compute(msg)
 
     def _ref_in_step(self, msg: JointState) -> bool:
-        """Lockstep: should this state wait for its reference (the stream is live)?"""
+        """Lockstep: should this state wait for its reference (the stream is live)?
+
+        Before the first reference arrives, a state waits whenever a reference publisher
+        is matched (the supervisor answers every state, IDLE with an empty reference):
+        answering at once let the loop run ahead of a supervisor slow to take its first
+        states, whose depth-1 subscription then lost them.
+        """
         if self._ref_stamp_ns is None:
-            return False
+            return self._ref_sub.get_publisher_count() > 0
         return self._ref_stamp_ns < ros_util.stamp_ns(msg.header.stamp)
 
     def _compute(self, msg: JointState) -> None:
@@ -334,21 +339,13 @@ class ImpedanceControllerNode(Node):
         self._publish(parts, msg.header.stamp)
 
     def _state_arrays(self, msg: JointState) -> tuple[Any, Any]:
-        if self._state_index is None or [msg.name[i] for i in self._state_index] != self.names:
-            index = ros_util.index_map(list(msg.name), self.names)
-            if isinstance(index, str):
-                raise ControlError(index)
-            self._state_index = index
-        n = len(self.names)
-        if len(msg.position) != n or len(msg.velocity) != n:
-            raise ControlError(
-                f"{len(msg.position)} positions / {len(msg.velocity)} velocities for {n} joints"
+        try:
+            return (
+                self._state_order.take(msg.name, msg.position, "position"),
+                self._state_order.take(msg.name, msg.velocity, "velocity"),
             )
-        idx = self._state_index
-        return (
-            np.asarray(msg.position, dtype=float)[idx],
-            np.asarray(msg.velocity, dtype=float)[idx],
-        )
+        except JointOrderError as exc:
+            raise ControlError(exc.reason) from None
 
     def _publish(self, parts: TorqueParts, state_stamp: Any) -> None:
         msg = self._msg

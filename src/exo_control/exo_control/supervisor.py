@@ -52,22 +52,13 @@ from exo_control.trajectories import (
     rest_sample,
 )
 from exo_core.errors import ConfigError
+from exo_core.interfaces import Mode
 
 N_JOINTS = 3
 
 DEFAULT_BLEND_MAX_VELOCITY_RAD_S: tuple[float, ...] = tuple(math.radians(30.0) for _ in range(3))
 DEFAULT_BLEND_MIN_DURATION_S = 0.5
 DEFAULT_STOP_S = 1.0
-
-
-class Mode(enum.IntEnum):
-    """Supervisor modes; the values are the uint8 of the ROS message."""
-
-    IDLE = 0
-    HOLD = 1
-    STEP_TEST = 2
-    WALK = 3
-    FAULT = 4
 
 
 class TransitionKind(enum.Enum):

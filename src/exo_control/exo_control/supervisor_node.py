@@ -23,10 +23,12 @@ from sensor_msgs.msg import JointState
 
 from exo_control import dds_env
 from exo_control.errors import ControlError
-from exo_control.supervisor import Mode, Supervisor, SupervisorConfig
+from exo_control.supervisor import Supervisor, SupervisorConfig
 from exo_control.trajectories import RangeOfMotion, Scenario, load_scenario
 from exo_core import interfaces
-from exo_core.errors import ConfigError
+from exo_core.errors import ConfigError, JointOrderError
+from exo_core.interfaces import Mode
+from exo_core.joints import JointOrder
 from exo_core.robot import load_robot
 from exo_core.ros import util as ros_util
 from exo_msgs.msg import JointReference
@@ -109,7 +111,7 @@ class TrajectorySupervisorNode(Node):
         self.state_period_ns = int(float(p("state_period_s").value) * 1e9)
         self.fault_on_driver_error = bool(p("fault_on_driver_error").value)
 
-        self._index: list[int] | None = None
+        self.order = JointOrder(self.names)
         self._last_q: Any = None
         self._last_stamp = None
         self._last_snapshot: Any = None
@@ -125,9 +127,11 @@ class TrajectorySupervisorNode(Node):
         self.state_pub = ros_util.CountingPublisher(
             self, SupervisorStateMsg, interfaces.SUPERVISOR_STATE, ros_util.STATE_PUB_QOS
         )
-        self.create_subscription(JointState, "/exo/joint_states", self._on_state, ros_util.LOOP_QOS)
-        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
-        self.create_service(SetMode, "/exo/set_mode", self._on_set_mode)
+        self.create_subscription(
+            JointState, interfaces.JOINT_STATES, self._on_state, ros_util.LOOP_QOS
+        )
+        self.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, self._on_diagnostics, 10)
+        self.create_service(SetMode, interfaces.SET_MODE, self._on_set_mode)
         self.diag_pub = ros_util.CountingPublisher(
             self, DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
         )
@@ -161,14 +165,10 @@ class TrajectorySupervisorNode(Node):
 
     def _positions(self, msg: JointState) -> Any:
         """Positions in model order, or None (and a logged reason) if the state is unusable."""
-        if self._index is None or [msg.name[i] for i in self._index] != self.names:
-            index = ros_util.index_map(list(msg.name), self.names)
-            if isinstance(index, str):
-                return self._refuse(index)
-            self._index = index
-        if len(msg.position) != len(self.names):
-            return self._refuse(f"{len(msg.position)} positions for {len(self.names)} joints")
-        q = np.asarray(msg.position, dtype=float)[self._index]
+        try:
+            q = self.order.take(msg.name, msg.position, "position")
+        except JointOrderError as exc:
+            return self._refuse(exc.reason)
         if not np.all(np.isfinite(q)):
             return self._refuse("non-finite position")
         self._last_q = q

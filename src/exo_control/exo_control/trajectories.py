@@ -23,7 +23,6 @@ All references are pure functions of the time passed in.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -35,10 +34,12 @@ import numpy.typing as npt
 import yaml
 
 from exo_core.errors import ConfigError
+from exo_core.interfaces import GaitPhase
+from exo_core.joints import SLE_JOINT_NAMES
 
 FloatArray = npt.NDArray[np.float64]
 
-JOINT_NAMES: tuple[str, str, str] = ("hip", "knee", "ankle")
+JOINT_NAMES: tuple[str, ...] = SLE_JOINT_NAMES
 N_JOINTS = 3
 
 # Range of motion, 000 paper Section 2.1, anatomical reading (docs/CONVENTIONS.md):
@@ -54,6 +55,16 @@ DEFAULT_MAX_STEP_RAD: tuple[float, ...] = tuple(math.radians(d) for d in DEFAULT
 
 # Fraction of the gait cycle spent in stance (heel strike to toe off), normal walking.
 STANCE_FRACTION = 0.6
+# Where the stance phases of exo_msgs/GaitPhase end in the reference cycle (heel strike
+# at 0): loading response to 12 %, mid stance to 31 %, terminal stance (with pre-swing)
+# to toe off at 60 %, after J. Perry and J. M. Burnfield, Gait Analysis: Normal and
+# Pathological Function, 2nd ed., SLACK, 2010 (their Figure 1-7 phases, rounded).
+GAIT_PHASE_ENDS: tuple[tuple[float, GaitPhase], ...] = (
+    (0.12, GaitPhase.LOADING),
+    (0.31, GaitPhase.MID_STANCE),
+    (STANCE_FRACTION, GaitPhase.TERMINAL_STANCE),
+    (1.0, GaitPhase.SWING),
+)
 
 # Limits a scenario file must respect (guards against typos, not a clinical choice).
 MAX_REPEAT = 1000
@@ -168,13 +179,6 @@ class RangeOfMotion:
 
 
 # --- reference samples -------------------------------------------------------------
-
-
-class GaitPhase(enum.IntEnum):
-    """Phase of the reference gait cycle (stance 0-60 %, swing 60-100 %)."""
-
-    STANCE = 0
-    SWING = 1
 
 
 class ReferenceSample(NamedTuple):
@@ -724,10 +728,10 @@ class GaitReference:
         return max(math.floor(t_s / self.cycle_s + _CYCLE_EPS), 0)
 
     def phase(self, t_s: float) -> tuple[float, GaitPhase]:
-        """Position in the cycle in [0, 1) and its phase (stance below 60 %)."""
+        """Position in the cycle in [0, 1) and its phase (`GAIT_PHASE_ENDS`)."""
         x = t_s / self.cycle_s
         fraction = min(max(x - math.floor(x + _CYCLE_EPS), 0.0), math.nextafter(1.0, 0.0))
-        return fraction, GaitPhase.STANCE if fraction < STANCE_FRACTION else GaitPhase.SWING
+        return fraction, next(p for end, p in GAIT_PHASE_ENDS if fraction < end)
 
     def evaluate(self, t_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Unclipped (q, qd, qdd) at time ``t_s``, rad, rad/s, rad/s²."""

@@ -1,8 +1,10 @@
-"""Topics of the exoskeleton graph: name, message type and delivery class (no ROS import).
+"""The graph's vocabulary: topics, services, modes, statuses, gait phases (no ROS import).
 
-One table for the recorder (which subscribes to these at start, with types and QoS it
-knows, instead of waiting to discover them), the bringup (what it records and checks)
-and the analysis. The delivery class says how a topic's samples travel:
+The enums carry the values of the exo_msgs constants (a test checks them against the
+.msg files), so ROS-free code, nodes and the analysis speak of the same things by the
+same names. The topic table serves the recorder (which subscribes to these at start,
+with types and QoS it knows, instead of waiting to discover them), the bringup (what it
+records and checks) and the analysis. The delivery class says how a topic's samples travel:
 
 - ``LOOP``: the 1 kHz streams (state, reference, command, cable tensions, footplates,
   gait phase) and /clock. Reliable; in lockstep the writers keep every sample until each
@@ -19,6 +21,63 @@ from __future__ import annotations
 import enum
 from types import MappingProxyType
 from typing import Final, NamedTuple
+
+
+class Mode(enum.IntEnum):
+    """Supervisor modes: `SupervisorState.MODE_*` and `SetMode.mode`."""
+
+    IDLE = 0
+    HOLD = 1
+    STEP_TEST = 2
+    WALK = 3
+    FAULT = 4
+
+
+class ControlStatus(enum.IntEnum):
+    """Why the controller produced what it produced: `JointTorqueCommand.STATUS_*`."""
+
+    ACTIVE = 0  # full PD + gravity
+    RAMPING = 1  # PD ramping in after start-up, a stale period or a gain change
+    REFERENCE_MISSING = 2  # no reference: gravity only
+    REFERENCE_STALE = 3  # reference older than its timeout: gravity only
+    STATE_STALE = 4  # joint state stale: gravity of the last valid posture
+    NO_STATE = 5  # no valid joint state ever: zero torque
+    SAFE_OUTPUT = 6  # caller asked for the safe command after an error
+
+
+class GaitPhase(enum.IntEnum):
+    """Phase of one foot's gait cycle: `GaitPhase.PHASE_*`."""
+
+    UNKNOWN = 0
+    LOADING = 1  # heel strike to foot flat
+    MID_STANCE = 2  # foot flat to heel off
+    TERMINAL_STANCE = 3  # heel off to toe off
+    SWING = 4  # toe off to heel strike
+
+
+#: The stance phases of `GaitPhase` (heel strike to toe off).
+STANCE_PHASES: Final = frozenset(
+    {GaitPhase.LOADING, GaitPhase.MID_STANCE, GaitPhase.TERMINAL_STANCE}
+)
+
+
+class GaitEvent(enum.IntEnum):
+    """The event that began a gait phase: `GaitPhase.EVENT_*`."""
+
+    NONE = 0
+    HEEL_STRIKE = 1
+    FOOT_FLAT = 2
+    HEEL_OFF = 3
+    TOE_OFF = 4
+
+
+class DiagnosticLevel(enum.IntEnum):
+    """`diagnostic_msgs/DiagnosticStatus.level`."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+    STALE = 3
 
 
 class Delivery(enum.Enum):
@@ -76,3 +135,19 @@ STATE_HISTORY_DEPTH: Final = 1000
 REALTIME_LOOP_HISTORY_DEPTH: Final = 5000
 #: History of an EVENTS writer (/diagnostics at 1 Hz: 100 s).
 EVENTS_HISTORY_DEPTH: Final = 100
+
+# -- services --------------------------------------------------------------------------
+
+SET_MODE: Final = "/exo/set_mode"
+DRIVER_GATE: Final = "/exo/driver/gate"
+DRIVER_RESET: Final = "/exo/driver/reset"
+DRIVER_CLEAR_FAULT: Final = "/exo/driver/clear_fault"
+DRIVER_TIMING_REPORT: Final = "/exo/driver/timing_report"
+RECORDER_START: Final = "/exo/recorder/start"
+RECORDER_STOP: Final = "/exo/recorder/stop"
+RECORDER_SPLIT: Final = "/exo/recorder/split"
+#: Each node's own TopicStatus service (expands to /<node>/topic_status).
+TOPIC_STATUS: Final = "~/topic_status"
+
+#: Nanoseconds in a second (stamps are integer ns everywhere).
+NS_PER_S: Final = 1_000_000_000

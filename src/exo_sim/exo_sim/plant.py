@@ -29,11 +29,13 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from exo_core.errors import JointOrderError
+from exo_core.joints import SLE_JOINT_NAMES, JointOrder
 from exo_sim.errors import CommandRejected, IntegrationError, SimConfigError, SimError, StateError
 
 FloatArray = npt.NDArray[np.float64]
 
-JOINT_NAMES: Final[tuple[str, ...]] = ("hip", "knee", "ankle")
+JOINT_NAMES: Final[tuple[str, ...]] = SLE_JOINT_NAMES
 """Joint names, in model order (docs/CONVENTIONS.md)."""
 
 TABLE2_TORQUE_MAX_NM: Final = MappingProxyType({"hip": 150.0, "knee": 70.0, "ankle": 168.0})
@@ -400,49 +402,34 @@ class StepResult(NamedTuple):
 
 
 def validate_command(
-    names: Sequence[str], efforts: npt.ArrayLike, expected_names: Sequence[str]
+    names: Sequence[str], efforts: npt.ArrayLike, expected: JointOrder | Sequence[str]
 ) -> FloatArray:
     """Check a torque command and map it to the model's joint order.
 
     Args:
         names: Joint names of the command, in any order (e.g. ``JointState.name``).
         efforts: Torques (N·m), one per name (e.g. ``JointState.effort``).
-        expected_names: The model's joint names, in model order.
+        expected: The model's joint order (a `JointOrder` caches the mapping of the last
+            order seen; names build one for this call).
 
     Returns:
-        A new array of torques (N·m) in ``expected_names`` order.
+        A new array of torques (N·m) in the model's order.
 
     Raises:
         CommandRejected: With a specific ``reason`` on wrong lengths, duplicate, unknown
             or missing joint names, non-numeric or non-finite efforts.
     """
-    try:
-        values = np.asarray(efforts, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise CommandRejected(f"efforts are not numbers: {exc}") from None
-    if values.ndim != 1:
-        raise CommandRejected(f"efforts must be a flat list, got shape {values.shape}")
+    order = expected if isinstance(expected, JointOrder) else JointOrder(expected)
     names = list(names)
-    for i, name in enumerate(names):
-        if not isinstance(name, str):
-            raise CommandRejected(f"name[{i}] is not a string: {name!r}")
-    if len(names) != values.shape[0]:
-        raise CommandRejected(f"{len(names)} joint names but {values.shape[0]} efforts")
-    duplicates = sorted({n for n in names if names.count(n) > 1})
-    if duplicates:
-        raise CommandRejected(f"duplicate joint names {duplicates}")
-    unknown = [n for n in names if n not in expected_names]
-    if unknown:
-        raise CommandRejected(f"unknown joint names {unknown}, expected {list(expected_names)}")
-    missing = [n for n in expected_names if n not in names]
-    if missing:
-        raise CommandRejected(f"missing joint names {missing}, expected {list(expected_names)}")
-    for i, (name, value) in enumerate(zip(names, values.tolist(), strict=True)):
-        if not math.isfinite(value):
-            raise CommandRejected(f"effort[{i}] for '{name}' is {value}")
-    if names == list(expected_names):
-        return values.copy()
-    return values[[names.index(n) for n in expected_names]]
+    try:
+        values = order.take(names, efforts, "effort")
+    except JointOrderError as exc:
+        raise CommandRejected(exc.reason) from None
+    if not np.all(np.isfinite(values)):
+        raw = np.asarray(efforts, dtype=np.float64)
+        i = int(np.flatnonzero(~np.isfinite(raw))[0])
+        raise CommandRejected(f"effort[{i}] for '{names[i]}' is {raw[i]}")
+    return values
 
 
 class SimulatedLeg:

@@ -40,6 +40,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from exo_core import interfaces
 from exo_core.errors import ConfigError
+from exo_core.joints import JointOrder
 from exo_core.robot import LegModel, load_robot
 from exo_core.ros import util as ros_util
 from exo_core.safety.timing import DeadlineMonitor, DeadlineStatus, LatencyStats, LatencySummary
@@ -202,6 +203,7 @@ class SimJointDriver(Node):
         except SimError as exc:
             raise ConfigError(str(exc)) from None
         self.names = list(model.joint_names)
+        self.order = JointOrder(self.names)
         self.period_ns = self.config.period_ns
         self.monitor = _StreakCountingMonitor(
             period_s,
@@ -250,18 +252,18 @@ class SimJointDriver(Node):
             self, ros_util.DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
         )
         self.create_subscription(
-            JointTorqueCommand, "/exo/joint_torque_command", self._on_command, ros_util.LOOP_QOS
+            JointTorqueCommand, interfaces.JOINT_TORQUE_COMMAND, self._on_command, ros_util.LOOP_QOS
         )
-        self.create_service(Trigger, "/exo/driver/reset", self._on_reset)
-        self.create_service(Trigger, "/exo/driver/clear_fault", self._on_clear_fault)
-        self.create_service(SetBool, "/exo/driver/gate", self._on_gate)
+        self.create_service(Trigger, interfaces.DRIVER_RESET, self._on_reset)
+        self.create_service(Trigger, interfaces.DRIVER_CLEAR_FAULT, self._on_clear_fault)
+        self.create_service(SetBool, interfaces.DRIVER_GATE, self._on_gate)
         ros_util.serve_topic_status(
             self, [p for p in (self.state_pub, self.clock_pub, self.diag_pub) if p is not None]
         )
         self.create_timer(float(self.get_parameter("diagnostics_period_s").value), self._diagnose)
         self._state_msg = JointState(name=self.names)
         self._init_timing_report()
-        self.create_service(Trigger, "/exo/driver/timing_report", self._on_timing_report)
+        self.create_service(Trigger, interfaces.DRIVER_TIMING_REPORT, self._on_timing_report)
         self._thread = threading.Thread(target=self._run_loop, name="sim-loop", daemon=True)
         self._thread.start()
         self.placement: dict[str, object] = self._apply_thread_placement()
@@ -284,7 +286,7 @@ class SimJointDriver(Node):
     def _on_command(self, msg: JointTorqueCommand) -> None:
         arrival = time.monotonic()
         try:
-            tau = validate_command(list(msg.name), list(msg.effort), self.names)
+            tau = validate_command(msg.name, msg.effort, self.order)
         except CommandRejected as exc:
             self.rejected += 1
             self.last_reject = exc.reason

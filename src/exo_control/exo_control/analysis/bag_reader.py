@@ -53,12 +53,13 @@ from exo_control.analysis.series import (
     GaitPhaseSeries,
     JointReferenceSeries,
     JointStateSeries,
-    SupervisorMode,
     SupervisorSeries,
     TorqueCommandSeries,
 )
 from exo_control.errors import AnalysisError
+from exo_core import interfaces
 from exo_core.errors import ConfigError
+from exo_core.interfaces import Mode
 
 #: Called with (messages read, messages expected) while reading.
 ProgressCallback = Callable[[int, int], None]
@@ -101,17 +102,17 @@ class TopicSpec(NamedTuple):
 
 #: The topics of the graph, by role (the role is the key of ``--topics ROLE=TOPIC``).
 DEFAULT_TOPICS: Final[tuple[TopicSpec, ...]] = (
-    TopicSpec("joint_states", "/exo/joint_states", "sensor_msgs/msg/JointState", required=True),
-    TopicSpec("joint_reference", "/exo/joint_reference", "exo_msgs/msg/JointReference"),
+    TopicSpec("joint_states", interfaces.JOINT_STATES, "sensor_msgs/msg/JointState", required=True),
+    TopicSpec("joint_reference", interfaces.JOINT_REFERENCE, "exo_msgs/msg/JointReference"),
     TopicSpec(
-        "joint_torque_command", "/exo/joint_torque_command", "exo_msgs/msg/JointTorqueCommand"
+        "joint_torque_command", interfaces.JOINT_TORQUE_COMMAND, "exo_msgs/msg/JointTorqueCommand"
     ),
-    TopicSpec("supervisor_state", "/exo/supervisor_state", "exo_msgs/msg/SupervisorState"),
-    TopicSpec("cable_tensions", "/exo/cable_tensions", "exo_msgs/msg/CableTensions"),
-    TopicSpec("footplate_left", "/exo/footplate/left", "exo_msgs/msg/FootplateReading"),
-    TopicSpec("footplate_right", "/exo/footplate/right", "exo_msgs/msg/FootplateReading"),
-    TopicSpec("gait_phase", "/exo/gait_phase", "exo_msgs/msg/GaitPhase"),
-    TopicSpec("diagnostics", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+    TopicSpec("supervisor_state", interfaces.SUPERVISOR_STATE, "exo_msgs/msg/SupervisorState"),
+    TopicSpec("cable_tensions", interfaces.CABLE_TENSIONS, "exo_msgs/msg/CableTensions"),
+    TopicSpec("footplate_left", interfaces.FOOTPLATE_LEFT, "exo_msgs/msg/FootplateReading"),
+    TopicSpec("footplate_right", interfaces.FOOTPLATE_RIGHT, "exo_msgs/msg/FootplateReading"),
+    TopicSpec("gait_phase", interfaces.GAIT_PHASE, "exo_msgs/msg/GaitPhase"),
+    TopicSpec("diagnostics", interfaces.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray"),
 )
 
 
@@ -1146,7 +1147,7 @@ def supervisor_from_table(table: TopicTable) -> SupervisorSeries:
         blending=table.numeric["blending"].astype(np.bool_),
         scenario=table.strings["scenario"].as_str(),
         fault_reason=table.strings["fault_reason"].as_str(),
-        mode_names=table.constant_names("MODE_") or {m.value: m.name for m in SupervisorMode},
+        mode_names=table.constant_names("MODE_") or {m.value: m.name for m in Mode},
     )
 
 

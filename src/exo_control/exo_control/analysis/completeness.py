@@ -26,6 +26,7 @@ import yaml
 
 from exo_control.analysis.series import ExoBagData
 from exo_control.recording import COMPLETE_KEY, METADATA_FILE, SUMMARY_FILE, count_problems
+from exo_core import interfaces
 
 #: The bringup's file of publisher counts (exo_control.bringup.PUBLISHER_COUNTS_FILE).
 PUBLISHER_COUNTS_FILE = "publisher_counts.yaml"
@@ -176,7 +177,7 @@ def check_recording(data: ExoBagData, bag: Path) -> Completeness:
         exact = publisher.get("exact") or []
         problems += count_problems(counts, published, exact=[str(t) for t in exact])
     js = data.joint_states.stamp_ns
-    lockstep = "/clock" in data.info.topic_types
+    lockstep = interfaces.CLOCK in data.info.topic_types
     if lockstep:
         sources.append("lockstep joint-state stamps")
         holes, missing, first = lockstep_holes(js)

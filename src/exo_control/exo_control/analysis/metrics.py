@@ -30,14 +30,9 @@ from typing import Any, Final, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from exo_control.analysis.series import (
-    STANCE_PHASES,
-    DiagnosticLevel,
-    DiagnosticSample,
-    ExoBagData,
-    GaitPhaseId,
-    SupervisorMode,
-)
+from exo_control.analysis.series import DiagnosticSample, ExoBagData
+from exo_core import interfaces
+from exo_core.interfaces import STANCE_PHASES, DiagnosticLevel, GaitPhase, Mode
 
 FloatArray = NDArray[np.float64]
 IntpArray = NDArray[np.intp]
@@ -311,7 +306,7 @@ def supervisor_segments(
     mode: NDArray[np.uint8],
     segment_index: NDArray[np.int64],
     cycle: NDArray[np.int64],
-    step_test_mode: int = SupervisorMode.STEP_TEST,
+    step_test_mode: int = Mode.STEP_TEST,
 ) -> list[Segment]:
     """Step segments from ``SupervisorState``: runs of (STEP_TEST, segment, cycle).
 
@@ -910,9 +905,9 @@ def gait_events(runs: Sequence[PhaseRun]) -> tuple[list[float], list[float]]:
     strikes: list[float] = []
     offs: list[float] = []
     for prev, cur in pairwise(runs):
-        if prev.phase == GaitPhaseId.SWING and cur.phase in STANCE_PHASES:
+        if prev.phase == GaitPhase.SWING and cur.phase in STANCE_PHASES:
             strikes.append(cur.start_s)
-        elif prev.phase in STANCE_PHASES and cur.phase == GaitPhaseId.SWING:
+        elif prev.phase in STANCE_PHASES and cur.phase == GaitPhase.SWING:
             offs.append(cur.start_s)
     return strikes, offs
 
@@ -1012,7 +1007,7 @@ def gait_side_metrics(t_s: FloatArray, phase: NDArray[np.uint8]) -> tuple[GaitSi
 
     Args:
         t_s: Sorted times (n,).
-        phase: Phase per sample (`GaitPhaseId` values).
+        phase: Phase per sample (`GaitPhase` values).
 
     Returns:
         The figures and the heel-strike times.
@@ -1021,8 +1016,8 @@ def gait_side_metrics(t_s: FloatArray, phase: NDArray[np.uint8]) -> tuple[GaitSi
     strikes, offs = gait_events(runs)
     strides = strides_from_events(strikes, offs)
     durations: dict[str, PhaseDuration] = {}
-    for pid in GaitPhaseId:
-        if pid == GaitPhaseId.UNKNOWN:
+    for pid in GaitPhase:
+        if pid == GaitPhase.UNKNOWN:
             continue
         d = np.asarray([r.end_s - r.start_s for r in runs if r.phase == pid and r.complete])
         durations[pid.name] = PhaseDuration(
@@ -1249,17 +1244,17 @@ def fault_metrics(
         mode: Mode per message.
         fault_reason: ``fault_reason`` per message.
         end_s: End of the recording (the last mode holds until then).
-        mode_names: Value to name of the ``MODE_*`` constants (default `SupervisorMode`).
+        mode_names: Value to name of the ``MODE_*`` constants (default `Mode`).
 
     Returns:
         The figures.
     """
-    names = dict(mode_names) if mode_names else {m.value: m.name for m in SupervisorMode}
+    names = dict(mode_names) if mode_names else {m.value: m.name for m in Mode}
 
     def mode_name(value: int) -> str:
         return names.get(value, f"MODE_{value}")
 
-    fault = next((v for v, n in names.items() if n == "FAULT"), int(SupervisorMode.FAULT))
+    fault = next((v for v, n in names.items() if n == "FAULT"), int(Mode.FAULT))
     n = t_s.shape[0]
     if n == 0:
         return FaultMetrics(0, 0.0, [], {}, [])
@@ -1463,7 +1458,7 @@ def compute_metrics(data: ExoBagData, cfg: MetricsConfig | None = None) -> dict[
             "joint_states_duration_s": finite(end_s - float(t_js[0])) if t_js.size else 0.0,
             "joint_states_rate_hz": finite(1.0 / period) if period > 0 else None,
             "joint_names": list(js.joint_names),
-            "has_clock": "/clock" in data.info.topic_types,
+            "has_clock": interfaces.CLOCK in data.info.topic_types,
         },
         "topics": dict(data.topics),
         "config": _config_json(cfg),

@@ -26,7 +26,8 @@ from exo_control.analysis.metrics import (
     sort_by_time,
     tracking_arrays,
 )
-from exo_control.analysis.series import ExoBagData, GaitPhaseId
+from exo_control.analysis.series import ExoBagData
+from exo_core.interfaces import GaitPhase
 
 FloatArray = NDArray[np.float64]
 
@@ -37,11 +38,11 @@ ERROR_FLOOR_RAD: Final = 1e-12
 DPI: Final = 110
 
 _PHASE_COLOURS: Final[dict[int, str]] = {
-    GaitPhaseId.UNKNOWN: "#bbbbbb",
-    GaitPhaseId.LOADING: "#1f77b4",
-    GaitPhaseId.MID_STANCE: "#2ca02c",
-    GaitPhaseId.TERMINAL_STANCE: "#9467bd",
-    GaitPhaseId.SWING: "#ff7f0e",
+    GaitPhase.UNKNOWN: "#bbbbbb",
+    GaitPhase.LOADING: "#1f77b4",
+    GaitPhase.MID_STANCE: "#2ca02c",
+    GaitPhase.TERMINAL_STANCE: "#9467bd",
+    GaitPhase.SWING: "#ff7f0e",
 }
 
 
@@ -254,7 +255,7 @@ def plot_gait_phase(data: ExoBagData, path: Path) -> Path | None:
         for phase, bars in by_phase.items():
             ax.broken_barh(bars, (row - 0.4, 0.8), facecolors=_PHASE_COLOURS.get(phase, "#000000"))
     handles = [
-        Rectangle((0, 0), 1, 1, color=colour, label=GaitPhaseId(pid).name.lower())
+        Rectangle((0, 0), 1, 1, color=colour, label=GaitPhase(pid).name.lower())
         for pid, colour in _PHASE_COLOURS.items()
     ]
     ax.legend(handles=handles, loc="upper right", fontsize=7, ncol=5)

@@ -9,14 +9,16 @@ monotonic stamps sorts them itself.
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from exo_core.interfaces import ControlStatus, Mode
+from exo_core.joints import SLE_JOINT_NAMES
+
 #: Joint order used everywhere (docs/CONVENTIONS.md).
-CANONICAL_JOINTS: tuple[str, ...] = ("hip", "knee", "ankle")
+CANONICAL_JOINTS: tuple[str, ...] = SLE_JOINT_NAMES
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -24,66 +26,10 @@ BoolArray = NDArray[np.bool_]
 UInt8Array = NDArray[np.uint8]
 
 
-class SupervisorMode(enum.IntEnum):
-    """``SupervisorState.mode`` values (exo_msgs/msg/SupervisorState ``MODE_*``).
-
-    The reader takes the names from the message constants; these are the defaults.
-    """
-
-    IDLE = 0
-    HOLD = 1
-    STEP_TEST = 2
-    WALK = 3
-    FAULT = 4
-
-
 #: ``JointTorqueCommand.status`` names when the type's ``STATUS_*`` constants are unknown.
-DEFAULT_STATUS_NAMES: dict[int, str] = {
-    0: "ACTIVE",
-    1: "RAMPING",
-    2: "REFERENCE_MISSING",
-    3: "REFERENCE_STALE",
-    4: "STATE_STALE",
-    5: "NO_STATE",
-    6: "SAFE_OUTPUT",
-}
+DEFAULT_STATUS_NAMES: dict[int, str] = {int(s): s.name for s in ControlStatus}
 #: Status names that mean "full PD plus gravity" (``STATUS_ACTIVE``; ``STATUS_OK`` before).
 NOMINAL_STATUS_NAMES: frozenset[str] = frozenset({"ACTIVE", "OK"})
-
-
-class GaitPhaseId(enum.IntEnum):
-    """``GaitPhase.phase`` values (exo_msgs/msg/GaitPhase)."""
-
-    UNKNOWN = 0
-    LOADING = 1
-    MID_STANCE = 2
-    TERMINAL_STANCE = 3
-    SWING = 4
-
-
-class GaitEvent(enum.IntEnum):
-    """``GaitPhase.event`` values (exo_msgs/msg/GaitPhase)."""
-
-    NONE = 0
-    HEEL_STRIKE = 1
-    FOOT_FLAT = 2
-    HEEL_OFF = 3
-    TOE_OFF = 4
-
-
-class DiagnosticLevel(enum.IntEnum):
-    """``diagnostic_msgs/msg/DiagnosticStatus.level`` values."""
-
-    OK = 0
-    WARN = 1
-    ERROR = 2
-    STALE = 3
-
-
-#: Stance phases of `GaitPhaseId` (heel strike to toe off).
-STANCE_PHASES: frozenset[int] = frozenset(
-    {GaitPhaseId.LOADING, GaitPhaseId.MID_STANCE, GaitPhaseId.TERMINAL_STANCE}
-)
 
 
 @dataclass(frozen=True)
@@ -143,14 +89,12 @@ class SupervisorSeries:
     blending: BoolArray
     scenario: tuple[str, ...]
     fault_reason: tuple[str, ...]
-    mode_names: dict[int, str] = field(
-        default_factory=lambda: {m.value: m.name for m in SupervisorMode}
-    )
+    mode_names: dict[int, str] = field(default_factory=lambda: {m.value: m.name for m in Mode})
 
     def mode_value(self, name: str) -> int:
         """Value of the mode called `name` (``FAULT``, ``STEP_TEST``...)."""
         found = [v for v, n in self.mode_names.items() if n == name]
-        return found[0] if found else int(SupervisorMode[name])
+        return found[0] if found else int(Mode[name])
 
 
 @dataclass(frozen=True)

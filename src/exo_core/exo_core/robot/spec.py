@@ -20,11 +20,12 @@ from typing import Final, NoReturn
 import yaml
 
 from exo_core.errors import ConfigError, ModelError
+from exo_core.joints import SLE_JOINT_NAMES
 
 SCHEMA_VERSION: Final = 1
 """Version of the robot-file schema this module reads and writes."""
 
-JOINT_NAMES: Final = ("hip", "knee", "ankle")
+JOINT_NAMES: Final = SLE_JOINT_NAMES
 """Joint names, in the order of q everywhere (docs/CONVENTIONS.md)."""
 
 LINK_NAMES: Final = ("thigh", "shank", "foot")

@@ -153,18 +153,6 @@ def diagnostic(
     return array
 
 
-def index_map(names: Sequence[str], expected: Sequence[str]) -> list[int] | str:
-    """Positions of `expected` joints in `names`, or the reason they do not match."""
-    if len(names) != len(expected):
-        return f"{len(names)} joint names {list(names)}, expected {list(expected)}"
-    if len(set(names)) != len(names):
-        return f"duplicate joint names {list(names)}"
-    unknown = [n for n in names if n not in expected]
-    if unknown:
-        return f"unknown joint names {unknown}, expected {list(expected)}"
-    return [list(names).index(n) for n in expected]
-
-
 def executor_from_env(value: str | None = None) -> tuple[str, Callable[[], Any]]:
     """The executor named by `value` (default: $EXO_EXECUTOR), as (name, factory).
 
