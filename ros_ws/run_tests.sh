@@ -12,7 +12,7 @@ source "$WS/env.sh"
 cd "$ROOT"
 
 echo "== ruff"
-ruff check src test bench
+ruff check src test bench tools
 echo "== mypy (ROS-free cores, strict)"
 mypy $(cat "$ROOT/.mypy-core" | grep -v '^#')
 echo "== pytest"

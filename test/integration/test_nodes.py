@@ -231,3 +231,39 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
     assert ros_util.stamp_ns(after.header.stamp) - ros_util.stamp_ns(stamp) == 1_000_000
     assert list(after.effort) == pytest.approx([60.0, -1.0, 0.5])
     assert "rejected torque command" in proc.streamer.tail(200)  # and logged with the reason
+
+
+def test_controller_validates_run_time_parameter_changes(group: Any, probe: Any) -> None:
+    """On-set validates (a refusal has its reason and changes nothing); post-set applies."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    spec = NODES[("exo_control", "impedance_controller")]
+    group.start(spec)
+    wait_until(lambda: not probe.missing(spec), 60.0, "the controller", probe.spin)
+    client = AsyncParameterClient(probe.node, "impedance_controller")
+    wait_until(client.services_are_ready, 30.0, "its parameter services", probe.spin)
+
+    def call(future: Any) -> Any:
+        wait_until(future.done, 10.0, "the parameter service", probe.spin)
+        return future.result()
+
+    def kp() -> list[float]:
+        return list(call(client.get_parameters(["kp"])).values[0].double_array_value)
+
+    refused = [
+        [80.0, 80.0, float("nan")],  # not finite
+        [80.0, 80.0, 500.0],  # above kp_max
+        [80.0, 80.0],  # wrong length
+        [-1.0, 80.0, 50.0],  # negative stiffness
+    ]
+    for value in refused:
+        results = call(client.set_parameters([Parameter("kp", value=value)])).results
+        assert not results[0].successful, value
+        assert results[0].reason, value
+        assert kp() == [80.0, 80.0, 50.0]
+    results = call(client.set_parameters([Parameter("kp", value=[60.0, 70.0, 40.0])])).results
+    assert results[0].successful, results[0].reason
+    assert kp() == [60.0, 70.0, 40.0]
+    read_only = call(client.set_parameters([Parameter("chain", value="stance")])).results
+    assert not read_only[0].successful

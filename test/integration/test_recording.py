@@ -86,7 +86,10 @@ def start_recording(group: Any, probe: Any, bag: Path, executor: str) -> Any:
 
     from exo_core.ros import util as ros_util
 
-    pub = probe.node.create_publisher(JointState, TOPIC, ros_util.LOOP_QOS)
+    # KEEP_ALL, as the graph's lockstep writers: a depth-1 writer may overwrite a sample
+    # the recorder has not acknowledged yet on a loaded machine, and the test is about the
+    # recorder.
+    pub = probe.node.create_publisher(JointState, TOPIC, ros_util.loop_pub_qos(lockstep=True))
     group.start(recorder(bag, executor))
     wait_until(
         lambda: pub.get_subscription_count() > 0,

@@ -144,7 +144,8 @@ def test_rclpy_at_module_level_only_in_ros_shells(
         for name, top in names
         if top and name.split(".")[0] == "rclpy"
     }
-    assert importers <= ROS_SHELLS, sorted(importers - ROS_SHELLS)
+    outside = {m for m in importers if not m.startswith("exo_core.ros.")} - ROS_SHELLS
+    assert outside == set(), sorted(outside)
 
 
 def test_no_import_cycle(graph: dict[str, list[tuple[str, bool]]]) -> None:

@@ -54,13 +54,14 @@ from rosbags.interfaces import (
 )
 from std_srvs.srv import Trigger
 
+from exo_control.node_params import BAG_RECORDER
 from exo_control.recording import BagSet, RecorderConfig, RecorderError
 from exo_control.typestore import exo_typestore
 from exo_core import interfaces
 from exo_core.errors import ConfigError
 from exo_core.interfaces import GRAPH_TOPICS, Delivery
+from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
-from exo_core.ros.util import describe
 
 #: Depth of each discovered topic's raw subscription (declared topics keep all).
 SUBSCRIPTION_DEPTH = 1000
@@ -150,74 +151,7 @@ class BagRecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__("bag_recorder")
-        self.declare_parameter(
-            "output", "", describe("bag directory to create (required)", read_only=True)
-        )
-        self.declare_parameter(
-            "topics", [""], describe("topics to record; empty: every topic", read_only=True)
-        )
-        self.declare_parameter("storage", "mcap", describe("mcap or sqlite3", read_only=True))
-        self.declare_parameter(
-            "max_bag_size_mb",
-            0.0,
-            describe("split size, MB (0: none)", read_only=True, float_range=(0.0, 1e6)),
-        )
-        self.declare_parameter(
-            "max_bag_duration_s",
-            0.0,
-            describe("split duration, s (0: none)", read_only=True, float_range=(0.0, 1e6)),
-        )
-        self.declare_parameter(
-            "flush_period_s",
-            1.0,
-            describe(
-                "hand the bag to the OS and refresh metadata.yaml this often, s (0: only on "
-                "close); a SIGKILL loses at most this much",
-                read_only=True,
-                float_range=(0.0, 3600.0),
-            ),
-        )
-        self.declare_parameter(
-            "discovery_period_s",
-            0.2,
-            describe(
-                "how often topics not declared up front are looked for, s",
-                read_only=True,
-                float_range=(0.01, 60.0),
-            ),
-        )
-        self.declare_parameter(
-            "start_paused", False, describe("wait for /exo/recorder/start", read_only=True)
-        )
-        self.declare_parameter(
-            "subscription_depth",
-            SUBSCRIPTION_DEPTH,
-            describe(
-                "history depth of a discovered topic's subscription (declared topics keep "
-                "every sample until taken)",
-                read_only=True,
-                int_range=(1, 1_000_000),
-            ),
-        )
-        self.declare_parameter(
-            "queue_size",
-            INTAKE_QUEUE_SIZE,
-            describe(
-                "messages the hand-off queue to the writer thread holds; when full the "
-                "intake waits (counted)",
-                read_only=True,
-                int_range=(1, 10_000_000),
-            ),
-        )
-        self.declare_parameter(
-            "executor",
-            "single",
-            describe(
-                "rclpy executor: single (SingleThreadedExecutor) or events "
-                "(rclpy.experimental.EventsExecutor, less CPU per message)",
-                read_only=True,
-            ),
-        )
+        ros_params.declare(self, BAG_RECORDER)
         self.executor_name = str(self.get_parameter("executor").value)
         if self.executor_name not in EXECUTORS:
             raise ConfigError(

@@ -36,6 +36,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
+from exo_control.node_params import BAG_REPLAY
 from exo_control.replay import (
     BagSource,
     PlayStats,
@@ -48,7 +49,8 @@ from exo_control.replay import (
 )
 from exo_core import interfaces
 from exo_core.errors import ConfigError
-from exo_core.ros.util import describe, to_stamp
+from exo_core.ros import params as ros_params
+from exo_core.ros.util import to_stamp
 
 #: History depth of a volatile replay publisher (one second of a 1 kHz topic).
 REPLAY_DEPTH = 1000
@@ -87,38 +89,7 @@ class BagReplayNode(Node):
 
     def __init__(self) -> None:
         super().__init__("bag_replay")
-        self.declare_parameter("bag", "", describe("bag directory to replay", read_only=True))
-        self.declare_parameter(
-            "rate",
-            1.0,
-            describe("playback speed factor (> 0)", read_only=True, float_range=(0.001, 1000.0)),
-        )
-        self.declare_parameter(
-            "start_offset_s",
-            0.0,
-            describe(
-                "skip this much of the bag's start, s", read_only=True, float_range=(0.0, 1e9)
-            ),
-        )
-        self.declare_parameter(
-            "topics", [""], describe("topics to replay; empty: all", read_only=True)
-        )
-        self.declare_parameter("loop", False, describe("repeat the bag", read_only=True))
-        self.declare_parameter(
-            "publish_clock",
-            False,
-            describe("publish rosgraph_msgs/Clock from the bag time", read_only=True),
-        )
-        self.declare_parameter(
-            "wait_for_subscribers_s",
-            0.0,
-            describe(
-                "before starting, wait up to this long until every topic has a subscriber, "
-                "s (0: start at once)",
-                read_only=True,
-                float_range=(0.0, 3600.0),
-            ),
-        )
+        ros_params.declare(self, BAG_REPLAY)
         bag = str(self.get_parameter("bag").value)
         if not bag:
             raise ConfigError("parameter 'bag' (the bag directory) is required")

@@ -38,6 +38,8 @@ import numpy as np
 import numpy.typing as npt
 
 from exo_control.errors import ControlError
+from exo_control.node_params import IMPEDANCE_CONTROLLER
+from exo_core import params
 from exo_core.errors import ConfigError
 from exo_core.interfaces import ControlStatus
 from exo_core.joints import SLE_JOINT_NAMES
@@ -56,8 +58,8 @@ PAPER_KD_NM_S_PER_RAD: tuple[float, float, float] = (12.0, 12.0, 2.0)
 # ceiling is low on purpose: with the paper's foot inertia (about 1.3e-3 kg·m² in the
 # simplified model) the ankle's fast pole is near -Kd/I = -1.5e3 1/s with Kd = 2, and a
 # 1 kHz loop stays stable only while Kd * dt / I < 2 (docs/PAPERS.md, loop-rate table).
-DEFAULT_KP_MAX_NM_PER_RAD: tuple[float, float, float] = (300.0, 300.0, 150.0)
-DEFAULT_KD_MAX_NM_S_PER_RAD: tuple[float, float, float] = (30.0, 30.0, 3.0)
+DEFAULT_KP_MAX_NM_PER_RAD: tuple[float, ...] = params.default(IMPEDANCE_CONTROLLER, "kp_max")
+DEFAULT_KD_MAX_NM_S_PER_RAD: tuple[float, ...] = params.default(IMPEDANCE_CONTROLLER, "kd_max")
 
 # Actuator peak torques, Table 2 of the 000 paper (hip 150, knee 70, ankle 168 N·m):
 # hardware ceilings, not limits for a child.
@@ -66,9 +68,10 @@ ACTUATOR_MAX_TORQUE_NM: tuple[float, float, float] = (150.0, 70.0, 168.0)
 # (safe_torque_limit_nm). The paper's Figure 13 steps peak at about 40, 56, 13 N·m.
 DEFAULT_MAX_TORQUE_NM: tuple[float, float, float] = (60.0, 60.0, 30.0)
 
-DEFAULT_STATE_TIMEOUT_S = 0.005  # five 1 kHz periods without a joint state
-DEFAULT_REFERENCE_TIMEOUT_S = 0.1  # supervisor streams at >= 100 Hz
-DEFAULT_PD_RAMP_S = 0.5
+# Defaults of the node parameters (exo_control.node_params), one source.
+DEFAULT_STATE_TIMEOUT_S: float = params.default(IMPEDANCE_CONTROLLER, "state_timeout_s")
+DEFAULT_REFERENCE_TIMEOUT_S: float = params.default(IMPEDANCE_CONTROLLER, "reference_timeout_s")
+DEFAULT_PD_RAMP_S: float = params.default(IMPEDANCE_CONTROLLER, "pd_ramp_s")
 
 
 def _vector3(value: npt.ArrayLike, name: str, error: type[Exception]) -> FloatArray:

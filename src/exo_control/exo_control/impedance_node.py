@@ -38,10 +38,12 @@ from exo_control.impedance import (
     TorqueParts,
     is_fresh,
 )
+from exo_control.node_params import IMPEDANCE_CONTROLLER
 from exo_core import interfaces
 from exo_core.errors import ConfigError, JointOrderError
 from exo_core.joints import JointOrder
 from exo_core.robot import LegModel, load_robot
+from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
 from exo_msgs.msg import JointReference, JointTorqueCommand
 
@@ -110,6 +112,7 @@ class ImpedanceControllerNode(Node):
         self.create_timer(min(state_timeout / 2.0, 0.05), self._watchdog)
         self.create_timer(float(p("diagnostics_period_s").value), self._diagnose)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._msg = JointTorqueCommand(name=self.names)
         g = self.controller.gains
         self.get_logger().info(
@@ -121,88 +124,7 @@ class ImpedanceControllerNode(Node):
     # -- parameters --------------------------------------------------------------------
 
     def _declare(self) -> None:
-        d = ros_util.describe
-        self.declare_parameter("robot_file", "", d("robot YAML (config/robots)", read_only=True))
-        self.declare_parameter(
-            "control_mode", "lockstep", d("lockstep or realtime", read_only=True)
-        )
-        self.declare_parameter(
-            "chain",
-            "swing",
-            d("gravity model: swing (hip fixed) or stance (foot fixed)", read_only=True),
-        )
-        self.declare_parameter(
-            "kp",
-            [80.0, 80.0, 50.0],
-            d("stiffness diagonal Kp (hip, knee, ankle), N·m/rad (Eq. 23)"),
-        )
-        self.declare_parameter(
-            "kd", [12.0, 12.0, 2.0], d("damping diagonal Kd, N·m·s/rad (Eq. 23)")
-        )
-        self.declare_parameter(
-            "kp_max", [300.0, 300.0, 150.0], d("ceiling of each Kp entry", read_only=True)
-        )
-        self.declare_parameter(
-            "kd_max", [30.0, 30.0, 3.0], d("ceiling of each Kd entry", read_only=True)
-        )
-        self.declare_parameter(
-            "torque_limit_nm",
-            [0.0, 0.0, 0.0],
-            d(
-                "per-joint torque limit, N·m; 0 takes the robot file's "
-                "child-safe cap, which is also the ceiling"
-            ),
-        )
-        self.declare_parameter(
-            "human_gravity_fraction",
-            1.0,
-            d(
-                "share of the child's own segment weight compensated; the "
-                "exoskeleton's weight is always fully compensated",
-                float_range=(0.0, 1.0),
-            ),
-        )
-        self.declare_parameter(
-            "state_timeout_s",
-            0.02,
-            d(
-                "joint state older than this is stale (wall clock)",
-                read_only=True,
-                float_range=(0.001, 1.0),
-            ),
-        )
-        self.declare_parameter(
-            "reference_timeout_s",
-            0.05,
-            d(
-                "reference older than this (vs the state stamp) is stale",
-                read_only=True,
-                float_range=(0.001, 5.0),
-            ),
-        )
-        self.declare_parameter(
-            "pd_ramp_s",
-            0.5,
-            d(
-                "time to ramp PD in (start, gaps, gain changes)",
-                read_only=True,
-                float_range=(0.001, 10.0),
-            ),
-        )
-        self.declare_parameter(
-            "reference_sync_timeout_s",
-            0.5,
-            d(
-                "lockstep: wall time to wait for the reference of a state",
-                read_only=True,
-                float_range=(0.001, 10.0),
-            ),
-        )
-        self.declare_parameter(
-            "diagnostics_period_s",
-            1.0,
-            d("period of /diagnostics", read_only=True, float_range=(0.05, 60.0)),
-        )
+        ros_params.declare(self, IMPEDANCE_CONTROLLER)
 
     def _current_values(self) -> dict[str, Any]:
         names = (
@@ -243,23 +165,31 @@ class ImpedanceControllerNode(Node):
         )
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a run-time change (ranges, cross-parameter rules, gain ceilings) only."""
         values = self._current_values()
         values.update({prm.name: prm.value for prm in params if prm.name in values})
         try:
             config = self._config_from(values)
+            self.controller.gains.with_gains(
+                config.gains.kp_nm_per_rad, config.gains.kd_nm_s_per_rad
+            )
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """Apply a change that `_on_set_parameters` accepted (blended in over pd_ramp_s)."""
+        config = self._config_from(self._current_values())
         update = self.controller.update_gains(
             config.gains.kp_nm_per_rad, config.gains.kd_nm_s_per_rad
         )
-        if not update.ok:
-            return SetParametersResult(successful=False, reason=update.reason)
+        if not update.ok:  # validated before: only a bug gets here; keep the old gains
+            self.get_logger().error(f"gain change not applied: {update.reason}")
         self.controller.update_limits(config.torque_limits)
         self.controller.set_human_gravity_fraction(config.human_gravity_fraction)
         self.get_logger().info(
             "parameters changed: " + ", ".join(f"{prm.name}={prm.value}" for prm in params)
         )
-        return SetParametersResult(successful=True)
 
     # -- callbacks: validate, store, compute --------------------------------------------
 

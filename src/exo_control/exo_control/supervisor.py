@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from exo_control.errors import ControlError, TransitionError
+from exo_control.node_params import TRAJECTORY_SUPERVISOR
 from exo_control.trajectories import (
     DEFAULT_MAX_STEP_RAD,
     CadenceRampIn,
@@ -51,14 +52,17 @@ from exo_control.trajectories import (
     clip_sample,
     rest_sample,
 )
+from exo_core import params
 from exo_core.errors import ConfigError
 from exo_core.interfaces import Mode
 
 N_JOINTS = 3
 
-DEFAULT_BLEND_MAX_VELOCITY_RAD_S: tuple[float, ...] = tuple(math.radians(30.0) for _ in range(3))
+DEFAULT_BLEND_MAX_VELOCITY_RAD_S: tuple[float, ...] = tuple(
+    math.radians(v) for v in params.default(TRAJECTORY_SUPERVISOR, "blend_max_velocity_deg_s")
+)
 DEFAULT_BLEND_MIN_DURATION_S = 0.5
-DEFAULT_STOP_S = 1.0
+DEFAULT_STOP_S: float = params.default(TRAJECTORY_SUPERVISOR, "stop_s")
 
 
 class TransitionKind(enum.Enum):

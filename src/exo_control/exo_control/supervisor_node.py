@@ -23,6 +23,7 @@ from sensor_msgs.msg import JointState
 
 from exo_control import dds_env
 from exo_control.errors import ControlError
+from exo_control.node_params import TRAJECTORY_SUPERVISOR
 from exo_control.supervisor import Supervisor, SupervisorConfig
 from exo_control.trajectories import RangeOfMotion, Scenario, load_scenario
 from exo_core import interfaces
@@ -30,6 +31,7 @@ from exo_core.errors import ConfigError, JointOrderError
 from exo_core.interfaces import Mode
 from exo_core.joints import JointOrder
 from exo_core.robot import load_robot
+from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
 from exo_msgs.msg import JointReference
 from exo_msgs.msg import SupervisorState as SupervisorStateMsg
@@ -43,49 +45,7 @@ class TrajectorySupervisorNode(Node):
 
     def __init__(self) -> None:
         super().__init__("trajectory_supervisor")
-        d = ros_util.describe
-        self.declare_parameter("robot_file", "", d("robot YAML: range of motion", read_only=True))
-        self.declare_parameter(
-            "scenarios_dir",
-            "",
-            d(
-                "folder of scenario files named in /exo/set_mode (default config/scenarios)",
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "blend_max_velocity_deg_s",
-            [30.0, 30.0, 30.0],
-            d("per-joint velocity limit of mode-change blends", read_only=True),
-        )
-        self.declare_parameter(
-            "max_step_deg",
-            [35.0, 45.0, 20.0],
-            d("largest step of a step scenario, per joint", read_only=True),
-        )
-        self.declare_parameter(
-            "stop_s", 1.0, d("duration of a smooth stop", read_only=True, float_range=(0.05, 10.0))
-        )
-        self.declare_parameter(
-            "state_period_s",
-            0.1,
-            d("period of /exo/supervisor_state", read_only=True, float_range=(0.01, 10.0)),
-        )
-        self.declare_parameter(
-            "control_mode",
-            "lockstep",
-            d(
-                "lockstep or realtime: how /exo/joint_reference is delivered (lockstep: no "
-                "sample dropped for a slow reader; realtime: never blocks)",
-                read_only=True,
-                constraints="one of: lockstep, realtime",
-            ),
-        )
-        self.declare_parameter(
-            "fault_on_driver_error",
-            True,
-            d("enter FAULT on an ERROR diagnostic of the joint driver", read_only=True),
-        )
+        ros_params.declare(self, TRAJECTORY_SUPERVISOR)
         p = self.get_parameter
         mode = str(p("control_mode").value)
         if mode not in ("lockstep", "realtime"):

@@ -33,6 +33,8 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
+from exo_control.node_params import TRAJECTORY_SUPERVISOR
+from exo_core import params
 from exo_core.errors import ConfigError
 from exo_core.interfaces import GaitPhase
 from exo_core.joints import SLE_JOINT_NAMES
@@ -50,7 +52,7 @@ PAPER_ROM_HI_DEG: tuple[float, float, float] = (90.0, 0.0, 30.0)
 
 # Largest single step of a step scenario, per joint. The paper's Figure 13 test needs
 # 30 deg (hip), 40 deg (knee) and 15 deg (ankle).
-DEFAULT_MAX_STEP_DEG: tuple[float, float, float] = (35.0, 45.0, 20.0)
+DEFAULT_MAX_STEP_DEG: tuple[float, ...] = params.default(TRAJECTORY_SUPERVISOR, "max_step_deg")
 DEFAULT_MAX_STEP_RAD: tuple[float, ...] = tuple(math.radians(d) for d in DEFAULT_MAX_STEP_DEG)
 
 # Fraction of the gait cycle spent in stance (heel strike to toe off), normal walking.

@@ -42,10 +42,12 @@ from exo_core import interfaces
 from exo_core.errors import ConfigError
 from exo_core.joints import JointOrder
 from exo_core.robot import LegModel, load_robot
+from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
 from exo_core.safety.timing import DeadlineMonitor, DeadlineStatus, LatencyStats, LatencySummary
 from exo_msgs.msg import JointTorqueCommand
 from exo_sim.errors import CommandRejected, SimError
+from exo_sim.node_params import SIM_JOINT_DRIVER
 from exo_sim.plant import (
     JointLimits,
     PinocchioDynamics,
@@ -76,98 +78,8 @@ class SimJointDriver(Node):
 
     def __init__(self) -> None:
         super().__init__("sim_joint_driver")
-        d = ros_util.describe
-        self.declare_parameter("robot_file", "", d("robot YAML (config/robots)", read_only=True))
-        self.declare_parameter(
-            "control_mode",
-            "lockstep",
-            d("lockstep or realtime", read_only=True, constraints="one of: lockstep, realtime"),
-        )
-        self.declare_parameter(
-            "control_period_s", 0.001, d("control period", read_only=True, float_range=(1e-4, 0.02))
-        )
-        self.declare_parameter(
-            "substeps", 10, d("integration substeps per period", read_only=True, int_range=(1, 100))
-        )
-        self.declare_parameter(
-            "command_timeout_s",
-            0.01,
-            d(
-                "age after which a command is dropped to zero torque",
-                read_only=True,
-                float_range=(1e-4, 1.0),
-            ),
-        )
-        self.declare_parameter(
-            "initial_position_deg",
-            [0.0, 0.0, 0.0],
-            d("posture at start and on reset (hip, knee, ankle)", read_only=True),
-        )
-        self.declare_parameter(
-            "lockstep_command_wait_s",
-            1.0,
-            d(
-                "lockstep: wall time to wait for a command before a zero-torque period",
-                read_only=True,
-                float_range=(0.001, 60.0),
-            ),
-        )
-        self.declare_parameter(
-            "deadline_s",
-            0.001,
-            d("realtime: state-to-command latency bound", read_only=True, float_range=(1e-5, 0.02)),
-        )
-        self.declare_parameter(
-            "max_consecutive_misses",
-            5,
-            d(
-                "realtime: misses in a row that make a safety fault",
-                read_only=True,
-                int_range=(0, 1000),
-            ),
-        )
-        self.declare_parameter(
-            "max_miss_ratio",
-            0.01,
-            d(
-                "realtime: tolerated share of misses over the window",
-                read_only=True,
-                float_range=(0.0, 1.0),
-            ),
-        )
-        self.declare_parameter(
-            "arm_timeout_s",
-            2.0,
-            d(
-                "realtime: a loop not armed this long after the first command is a fault",
-                read_only=True,
-                float_range=(0.01, 600.0),
-            ),
-        )
-        self.declare_parameter(
-            "arm_after_periods",
-            200,
-            d(
-                "realtime: answered periods in a row before deadlines are watched",
-                read_only=True,
-                int_range=(1, 100000),
-            ),
-        )
-        self.declare_parameter(
-            "start_gated",
-            False,
-            d(
-                "publish nothing and integrate no period until /exo/driver/gate opens (the "
-                "bringup's start gate: recording is ready first); false starts at once",
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "diagnostics_period_s",
-            1.0,
-            d("period of /diagnostics", read_only=True, float_range=(0.05, 60.0)),
-        )
-        self._declare_timing_parameters()
+        ros_params.declare(self, SIM_JOINT_DRIVER)
+        self._read_timing_parameters()
 
         mode = str(self.get_parameter("control_mode").value)
         if mode not in ("lockstep", "realtime"):
@@ -493,75 +405,8 @@ class SimJointDriver(Node):
 
     # -- timing report and thread placement (measurement and options only) -------------
 
-    def _declare_timing_parameters(self) -> None:
-        d = ros_util.describe
-        self.declare_parameter(
-            "timing_report_path",
-            "",
-            d(
-                "realtime: JSON summary of the deadline monitor, written on "
-                "shutdown and on /exo/driver/timing_report ('' = none)",
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "latency_capacity",
-            100_000,
-            d(
-                "latency samples kept for the percentiles (the last N "
-                "periods; 100000 covers 100 s at 1 kHz)",
-                read_only=True,
-                int_range=(1000, 10_000_000),
-            ),
-        )
-        self.declare_parameter(
-            "report_streak_limit",
-            0,
-            d(
-                "timing report: a miss streak longer than this counts as "
-                "fault-long; 0 = max_consecutive_misses (a benchmark raises "
-                "that to keep the scenario running and counts against the "
-                "production value here)",
-                read_only=True,
-                int_range=(0, 1000),
-            ),
-        )
-        self.declare_parameter(
-            "cpu_affinity",
-            "",
-            d(
-                "CPUs of every thread of the process (taskset -c list, "
-                "e.g. '0' or '0-1'); '' = inherit. Applied when permitted, "
-                "logged when not",
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "rt_priority",
-            0,
-            d(
-                "SCHED_FIFO priority of every thread but the simulation loop "
-                "(executor, DDS); 0 = normal scheduling. Applied when "
-                "permitted, logged when not",
-                read_only=True,
-                int_range=(0, MAX_RT_PRIORITY),
-            ),
-        )
-        self.declare_parameter(
-            "loop_cpu_affinity",
-            "",
-            d("CPUs of the simulation-loop thread; '' = as cpu_affinity", read_only=True),
-        )
-        self.declare_parameter(
-            "loop_rt_priority",
-            0,
-            d(
-                "SCHED_FIFO priority of the simulation-loop thread; 0 = normal "
-                "scheduling. Applied when permitted, logged when not",
-                read_only=True,
-                int_range=(0, MAX_RT_PRIORITY),
-            ),
-        )
+    def _read_timing_parameters(self) -> None:
+        """Timing report and thread placement (measurement and options only)."""
         p = self.get_parameter
         path = str(p("timing_report_path").value)
         self.report_path: Path | None = Path(path) if path else None

@@ -15,7 +15,6 @@ from typing import Any
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -109,27 +108,6 @@ def to_stamp(t_ns: int) -> Time:
     """Integer nanoseconds as a builtin_interfaces/Time."""
     sec, nanosec = divmod(int(t_ns), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
-
-
-def describe(
-    description: str,
-    *,
-    read_only: bool = False,
-    float_range: tuple[float, float] | None = None,
-    int_range: tuple[int, int] | None = None,
-    constraints: str = "",
-) -> ParameterDescriptor:
-    """A ParameterDescriptor with an optional numeric range."""
-    d = ParameterDescriptor(
-        description=description, read_only=read_only, additional_constraints=constraints
-    )
-    if float_range is not None:
-        d.floating_point_range = [
-            FloatingPointRange(from_value=float_range[0], to_value=float_range[1], step=0.0)
-        ]
-    if int_range is not None:
-        d.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
-    return d
 
 
 def diagnostic(

@@ -1,0 +1,167 @@
+"""Parameter specs of exo_sim's sim_joint_driver (ROS-free): each parameter declared once.
+
+The node declares from these (`exo_core.ros.params.declare`), the core takes its
+defaults from them, `test/unit/test_params.py` checks config/params/*.yaml against them
+and `python tools/param_docs.py` writes the README tables.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+from exo_core.params import ParamSpec
+
+#: Parameters of `sim_joint_driver`.
+SIM_JOINT_DRIVER: Final = (
+    ParamSpec(
+        "robot_file",
+        "",
+        "robot YAML (config/robots; required)",
+    ),
+    ParamSpec(
+        "control_mode",
+        "lockstep",
+        "lockstep or realtime",
+        choices=("lockstep", "realtime"),
+    ),
+    ParamSpec(
+        "control_period_s",
+        0.001,
+        "control period",
+        range=(0.0001, 0.02),
+    ),
+    ParamSpec(
+        "substeps",
+        10,
+        "integration substeps per period",
+        range=(1, 100),
+    ),
+    ParamSpec(
+        "command_timeout_s",
+        0.01,
+        "age after which a command is dropped to zero torque",
+        range=(0.0001, 1.0),
+    ),
+    ParamSpec(
+        "initial_position_deg",
+        (0.0, 0.0, 0.0),
+        "posture at start and on reset (hip, knee, ankle)",
+        length=3,
+    ),
+    ParamSpec(
+        "lockstep_command_wait_s",
+        10.0,
+        (
+            "lockstep: wall time to wait for a command before a zero-torque period; only a dead or "
+            "stalled controller reaches it"
+        ),
+        range=(0.001, 60.0),
+    ),
+    ParamSpec(
+        "deadline_s",
+        0.0005,
+        "realtime: state-to-command latency bound, s (0.5 ms: the safe bound of docs/PAPERS.md)",
+        range=(1e-05, 0.02),
+    ),
+    ParamSpec(
+        "max_consecutive_misses",
+        5,
+        "realtime: misses in a row that make a safety fault",
+        range=(0, 1000),
+    ),
+    ParamSpec(
+        "max_miss_ratio",
+        0.01,
+        "realtime: tolerated share of misses over the window",
+        range=(0.0, 1.0),
+    ),
+    ParamSpec(
+        "arm_timeout_s",
+        2.0,
+        "realtime: a loop not armed this long after the first command is a fault",
+        range=(0.01, 600.0),
+    ),
+    ParamSpec(
+        "arm_after_periods",
+        200,
+        "realtime: answered periods in a row before deadlines are watched",
+        range=(1, 100000),
+    ),
+    ParamSpec(
+        "start_gated",
+        False,
+        (
+            "publish nothing and integrate no period until /exo/driver/gate opens (the bringup's "
+            "start gate: recording is ready first); false starts at once"
+        ),
+    ),
+    ParamSpec(
+        "diagnostics_period_s",
+        1.0,
+        "period of /diagnostics",
+        range=(0.05, 60.0),
+    ),
+    ParamSpec(
+        "timing_report_path",
+        "",
+        (
+            "realtime: JSON summary of the deadline monitor, written on shutdown and on "
+            "/exo/driver/timing_report ('' = none)"
+        ),
+    ),
+    ParamSpec(
+        "latency_capacity",
+        100000,
+        (
+            "latency samples kept for the percentiles (the last N periods; 100000 covers 100 "
+            "s at 1 "
+            "kHz)"
+        ),
+        range=(1000, 10000000),
+    ),
+    ParamSpec(
+        "report_streak_limit",
+        0,
+        (
+            "timing report: a miss streak longer than this counts as fault-long; 0 = "
+            "max_consecutive_misses (a benchmark raises that to keep the scenario running and"
+            " counts "
+            "against the production value here)"
+        ),
+        range=(0, 1000),
+    ),
+    ParamSpec(
+        "cpu_affinity",
+        "",
+        (
+            "CPUs of every thread of the process (taskset -c list, e.g. '0' or '0-1'); '' = "
+            "inherit. "
+            "Applied when permitted, logged when not"
+        ),
+    ),
+    ParamSpec(
+        "rt_priority",
+        0,
+        (
+            "SCHED_FIFO priority of every thread but the simulation loop (executor, DDS); 0 ="
+            " normal "
+            "scheduling. Applied when permitted, logged when not"
+        ),
+        range=(0, 98),
+    ),
+    ParamSpec(
+        "loop_cpu_affinity",
+        "",
+        "CPUs of the simulation-loop thread; '' = as cpu_affinity",
+    ),
+    ParamSpec(
+        "loop_rt_priority",
+        0,
+        (
+            "SCHED_FIFO priority of the simulation-loop thread; 0 = normal scheduling. "
+            "Applied when "
+            "permitted, logged when not"
+        ),
+        range=(0, 98),
+    ),
+)
