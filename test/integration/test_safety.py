@@ -12,6 +12,8 @@ from typing import Any
 import pytest
 
 from exo_control.process_group import wait_until
+from exo_core import interfaces
+from exo_core.safety.latch import FaultCode
 
 from .test_nodes import NODES
 
@@ -93,7 +95,11 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
         return status is not None and status.level == DiagnosticStatus.ERROR
 
     wait_until(faulted, 15.0, "the driver's safety fault", probe.spin, group.check_alive)
-    assert "deadline" in driver_status().message
+    status = driver_status()
+    assert "deadline" in status.message
+    values = {kv.key: kv.value for kv in status.values}
+    assert values[interfaces.DIAG_ROLE] == interfaces.ROLE_JOINT_DRIVER
+    assert values[interfaces.DIAG_FAULT_CODE] == FaultCode.DEADLINE_STREAK.value
     wait_until(
         lambda: bool(states) and all(e == 0.0 for e in states[-1].effort),
         5.0,
@@ -109,3 +115,4 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
         group.check_alive,
     )
     assert "sim_joint_driver" in probe.last_state.fault_reason
+    assert FaultCode.DEADLINE_STREAK.value in probe.last_state.fault_reason

@@ -34,7 +34,11 @@ def test_enum_matches_the_message_constants(enum: type, msg: str, prefix: str) -
 
 def test_topics_and_services_are_absolute_names() -> None:
     names = [t.name for t in interfaces.GRAPH_TOPICS.values()]
-    names += [v for k, v in vars(interfaces).items() if k.isupper() and isinstance(v, str)]
+    names += [
+        v
+        for k, v in vars(interfaces).items()
+        if k.isupper() and isinstance(v, str) and not k.startswith(("DIAG_", "ROLE_"))
+    ]
     for name in names:
         assert name.startswith(("/", "~/")), name
         assert " " not in name

@@ -252,8 +252,12 @@ class TrajectorySupervisorNode(Node):
         if self.supervisor.mode is Mode.FAULT:
             return
         for status in msg.status:
-            if status.level == DiagnosticStatus.ERROR and "joint_driver" in status.name:
-                self.supervisor.fault(f"{status.name}: {status.message}")
+            if status.level != DiagnosticStatus.ERROR:
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            if values.get(interfaces.DIAG_ROLE) == interfaces.ROLE_JOINT_DRIVER:
+                code = values.get(interfaces.DIAG_FAULT_CODE, "") or "error"
+                self.supervisor.fault(f"{status.name}: {code}: {status.message}")
                 if self._last_stamp is not None:
                     self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
                 return

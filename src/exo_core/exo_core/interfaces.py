@@ -151,3 +151,11 @@ TOPIC_STATUS: Final = "~/topic_status"
 
 #: Nanoseconds in a second (stamps are integer ns everywhere).
 NS_PER_S: Final = 1_000_000_000
+
+# -- diagnostics keys (the typed fields other nodes act on; never match on names) ------
+#: KeyValue key naming what a status reports on; a joint driver sets ROLE_JOINT_DRIVER.
+DIAG_ROLE: Final = "role"
+ROLE_JOINT_DRIVER: Final = "joint_driver"
+#: KeyValue key of a latched fault's code (exo_core.safety.latch.FaultCode values); empty
+#: while none is latched.
+DIAG_FAULT_CODE: Final = "fault_code"

@@ -44,6 +44,7 @@ from exo_core.joints import JointOrder
 from exo_core.robot import LegModel, load_robot
 from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
+from exo_core.safety.latch import FaultCode, FaultLatch
 from exo_core.safety.timing import DeadlineMonitor, DeadlineStatus, LatencyStats, LatencySummary
 from exo_msgs.msg import JointTorqueCommand
 from exo_sim.errors import CommandRejected, SimError
@@ -148,7 +149,7 @@ class SimJointDriver(Node):
         self.zero_torque_periods = 0
         self.events = 0
         self.last_event = ""
-        self.fault_reason = ""
+        self.latch = FaultLatch()
         self._t0_wall_ns = time.time_ns()
 
         loop_qos = ros_util.loop_pub_qos(self.lockstep)
@@ -248,20 +249,21 @@ class SimJointDriver(Node):
             with self._plant_lock:
                 result = self.leg.step(tau)
         except SimError as exc:
-            self._fault(f"integration failed: {exc}")
+            self._fault(FaultCode.INTEGRATION, f"integration failed: {exc}")
             return np.zeros(len(self.names))
         if result.has_events():
             self.events += 1
             self.last_event = result.describe_events(self.names)
         return result.tau_applied_nm
 
-    def _fault(self, reason: str) -> None:
-        if not self.fault_reason:
-            self.fault_reason = reason
+    def _fault(self, code: FaultCode, reason: str) -> None:
+        """Latch a fault (the first one stands until clear_fault) and log it once."""
+        if self.latch.trip(code, reason, time.monotonic()):
             self._report_faults.append(
                 {
                     "after_s": round(time.monotonic() - self._report_t0, 3),
                     "period": self.monitor.counters().periods,
+                    "code": code.value,
                     "reason": reason,
                 }
             )
@@ -276,7 +278,7 @@ class SimJointDriver(Node):
         except Exception as exc:
             if self._stop.is_set() or not self.context.ok():
                 return  # shutting down: the context went away under the loop
-            self._fault(f"simulation loop died: {exc!r}")
+            self._fault(FaultCode.LOOP_DIED, f"simulation loop died: {exc!r}")
             raise
 
     def _lockstep_loop(self) -> None:
@@ -291,7 +293,7 @@ class SimJointDriver(Node):
             if self._stop.is_set():
                 return
             started = True
-            if self.fault_reason:
+            if self.latch.active:
                 # Latched fault (the plant refuses to step until a reset): offer the state
                 # at the republish rate instead of spinning on it.
                 self._stop.wait(LOCKSTEP_REPUBLISH_S)
@@ -384,17 +386,19 @@ class SimJointDriver(Node):
             ):
                 # Commands arrive but never on time for long: as unsafe as a missed streak.
                 self._fault(
+                    FaultCode.LOOP_NEVER_CLOSED,
                     f"control loop never met its deadline for {self.arm_after_periods} periods "
-                    f"in a row within {self.arm_timeout_s:.1f} s of the first command"
+                    f"in a row within {self.arm_timeout_s:.1f} s of the first command",
                 )
             status = self.monitor.record(latency) if armed else DeadlineStatus.OK
             if status is DeadlineStatus.FAULT:
                 c = self.monitor.counters()
                 self._fault(
+                    FaultCode.DEADLINE_STREAK,
                     f"control loop missed {c.consecutive_misses} deadlines in a row "
-                    f"({c.late} late, {c.missing} missing of {c.periods})"
+                    f"({c.late} late, {c.missing} missing of {c.periods})",
                 )
-            if self.fault_reason or age > self.config.command_timeout_s:
+            if self.latch.active or age > self.config.command_timeout_s:
                 tau = np.zeros(len(self.names))
                 self.zero_torque_periods += 1
             tau_applied = self._step(tau)
@@ -448,6 +452,7 @@ class SimJointDriver(Node):
     def timing_summary(self) -> dict[str, object]:
         """The deadline monitor's figures since the window start, as plain JSON types."""
         c = self.monitor.counters()
+        fault = self.latch.fault
         period_s = self.period_ns / NS
         window_s = time.monotonic() - self._report_t0
         in_period = self.monitor.latency
@@ -489,7 +494,8 @@ class SimJointDriver(Node):
             "monitor_armed": periods > 0,
             "window_miss_ratio": c.window_miss_ratio,
             "status": self.monitor.status.value,
-            "fault_reason": self.fault_reason,
+            "fault_code": fault.code.value if fault else "",
+            "fault_reason": fault.reason if fault else "",
             "faults": list(self._report_faults),
             "zero_torque_periods": self.zero_torque_periods - self._report_zero0,
             "rejected_commands": self.rejected,
@@ -602,13 +608,12 @@ class SimJointDriver(Node):
         return res
 
     def _on_clear_fault(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        reason = self.fault_reason
         self._rearm()
         self.monitor.reset()
         self._reset_timing_report()  # the report's window starts with the monitor's
-        self.fault_reason = ""
+        fault = self.latch.clear()
         res.success = True
-        res.message = f"cleared: {reason}" if reason else "no fault"
+        res.message = f"cleared: {fault.code.value}: {fault.reason}" if fault else "no fault"
         return res
 
     def _diagnose(self) -> None:
@@ -618,8 +623,9 @@ class SimJointDriver(Node):
         lat = self.monitor.latency.summary(last=DIAG_LATENCY_SAMPLES)
         level = ros_util.OK
         message = "running"
-        if self.fault_reason:
-            level, message = ros_util.ERROR, self.fault_reason
+        fault = self.latch.fault
+        if fault is not None:
+            level, message = ros_util.ERROR, fault.reason
         elif self.missing or self.rejected or c.window_miss_ratio > 0:
             level, message = ros_util.WARN, "commands missing, late or rejected"
         elif not self.lockstep and c.periods == 0 and self._report_arrivals.count > 0:
@@ -633,6 +639,8 @@ class SimJointDriver(Node):
                 ),
             )
         values: dict[str, object] = {
+            interfaces.DIAG_ROLE: interfaces.ROLE_JOINT_DRIVER,
+            interfaces.DIAG_FAULT_CODE: fault.code.value if fault else "",
             "mode": "lockstep" if self.lockstep else "realtime",
             "gate": "open" if self._gate_open else "closed",
             "sim_time_s": f"{self.leg.t_s:.3f}",

@@ -1,0 +1,81 @@
+"""A latched fault shared by the threads of a driver (ROS-free).
+
+The first fault latches, with its code and reason; later trips are recorded but do not
+replace it; only `clear` removes it, and says what it removed. Every access takes the
+lock, so a control thread that trips and a service thread that clears never race.
+"""
+
+from __future__ import annotations
+
+import enum
+import threading
+from collections import deque
+from dataclasses import dataclass
+from typing import Final
+
+#: Trips kept in `FaultLatch.history` (the first is the latched one).
+HISTORY: Final = 32
+
+
+class FaultCode(enum.Enum):
+    """Why a driver went to its safe state (the value is published on /diagnostics)."""
+
+    DEADLINE_STREAK = "deadline_streak"
+    """Real time: too many control periods in a row without a timely command."""
+    LOOP_NEVER_CLOSED = "loop_never_closed"
+    """Real time: commands arrive, but never on time for long."""
+    INTEGRATION = "integration_failed"
+    """The simulation produced a non-finite state."""
+    LOOP_DIED = "loop_died"
+    """The control thread raised."""
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One trip: its code, the reason to show, and when (the caller's clock, s)."""
+
+    code: FaultCode
+    reason: str
+    at_s: float
+
+
+class FaultLatch:
+    """The driver's latched fault."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._fault: Fault | None = None
+        self._history: deque[Fault] = deque(maxlen=HISTORY)
+
+    def trip(self, code: FaultCode, reason: str, at_s: float) -> bool:
+        """Latch a fault unless one is latched; True when this call latched it."""
+        fault = Fault(code, reason, at_s)
+        with self._lock:
+            self._history.append(fault)
+            if self._fault is not None:
+                return False
+            self._fault = fault
+            return True
+
+    @property
+    def fault(self) -> Fault | None:
+        """The latched fault, or None."""
+        with self._lock:
+            return self._fault
+
+    @property
+    def active(self) -> bool:
+        """True while a fault is latched."""
+        with self._lock:
+            return self._fault is not None
+
+    def clear(self) -> Fault | None:
+        """Remove the latched fault; return it (None if there was none)."""
+        with self._lock:
+            fault, self._fault = self._fault, None
+            return fault
+
+    def history(self) -> list[Fault]:
+        """The last HISTORY trips, oldest first (latched or not)."""
+        with self._lock:
+            return list(self._history)
