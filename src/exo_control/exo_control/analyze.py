@@ -30,7 +30,8 @@ from exo_control.analysis.bag_reader import (
     resolve_topics,
 )
 from exo_control.analysis.completeness import check_recording
-from exo_control.analysis.metrics import DEFAULT_JOINT_LIMITS_RAD, MetricsConfig, compute_metrics
+from exo_control.analysis.config import DEFAULT_JOINT_LIMITS_RAD, MetricsConfig
+from exo_control.analysis.metrics import compute_metrics
 from exo_control.analysis.report import ReportFiles, summary_text, write_report
 from exo_control.errors import AnalysisError
 
@@ -247,7 +248,7 @@ def run_analysis(
     data = load_exo_bag(bag, specs, store=store, progress=progress, not_selected=left_out)
     t1 = time.perf_counter()
     seconds["read_s"] = t1 - t0
-    metrics = compute_metrics(data, cfg)
+    metrics = compute_metrics(data, cfg).to_dict()
     metrics["recording"] = check_recording(data, bag).as_dict()
     t2 = time.perf_counter()
     seconds["metrics_s"] = t2 - t1

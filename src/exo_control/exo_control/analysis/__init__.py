@@ -1,8 +1,9 @@
 """Bag analysis of exoskeleton runs: read with rosbags, compute metrics, plot, report.
 
 ROS-free: nothing here imports rclpy. ``bag_reader`` turns a bag into the typed series
-of ``series``; ``metrics`` computes figures on numpy arrays; ``plots`` draws PNGs;
-``report`` writes ``metrics.json`` and ``report.md``. The CLI is ``exo_control.analyze``.
+of ``series``; ``metrics`` gathers the typed results of the ``sections`` (one module per
+section, figures on numpy arrays) under the thresholds of ``config``; ``plots`` draws
+PNGs; ``report`` writes ``metrics.json`` and ``report.md``. The CLI is ``exo_control.analyze``.
 """
 
 from exo_control.analysis.bag_reader import (
@@ -13,12 +14,14 @@ from exo_control.analysis.bag_reader import (
     load_exo_bag,
     read_topics,
 )
-from exo_control.analysis.metrics import MetricsConfig, compute_metrics
+from exo_control.analysis.config import MetricsConfig
+from exo_control.analysis.metrics import BagMetrics, compute_metrics
 from exo_control.analysis.series import CANONICAL_JOINTS, ExoBagData
 
 __all__ = [
     "CANONICAL_JOINTS",
     "DEFAULT_TOPICS",
+    "BagMetrics",
     "ExoBagData",
     "MetricsConfig",
     "TopicSpec",

@@ -19,13 +19,11 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 from numpy.typing import NDArray
 
-from exo_control.analysis.metrics import (
-    MetricsConfig,
-    command_latency,
-    phase_runs,
-    sort_by_time,
-    tracking_arrays,
-)
+from exo_control.analysis.config import MetricsConfig
+from exo_control.analysis.sections.common import sort_by_time
+from exo_control.analysis.sections.gait import phase_runs
+from exo_control.analysis.sections.timing import command_latency
+from exo_control.analysis.sections.tracking import tracking_arrays
 from exo_control.analysis.series import ExoBagData
 from exo_core.interfaces import GaitPhase
 

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from exo_control.analysis.completeness import render_completeness
+from exo_control.analysis.sections.common import to_json
 from exo_control.errors import AnalysisError
 
 #: Sections in report order, with their title.
@@ -43,33 +42,6 @@ class ReportFiles:
     metrics_json: Path
     report_md: Path
     plots: dict[str, Path]
-
-
-def to_json(value: Any) -> Any:
-    """Make a metrics tree JSON-safe: numpy scalars to Python, non-finite floats to None.
-
-    Args:
-        value: Nested dicts, lists, tuples, numbers, strings, paths.
-
-    Returns:
-        The same tree with only JSON types.
-    """
-    if isinstance(value, Mapping):
-        return {str(k): to_json(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_json(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [to_json(v) for v in value.tolist()]
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        out = float(value)
-        return out if math.isfinite(out) else None
-    if isinstance(value, Path):
-        return str(value)
-    return value
 
 
 def _fmt(value: Any, digits: int = 4) -> str:
