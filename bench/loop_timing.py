@@ -185,7 +185,7 @@ def _system_busy() -> tuple[float, float]:
 
 def place_process(pid: int, cpus: str, python_prio: int, dds_prio: int) -> list[str]:
     """Affinity and SCHED_FIFO for every thread of `pid` (DDS threads named dds.*)."""
-    from exo_sim.sim_joint_driver_node import parse_cpu_list, set_thread_placement
+    from exo_core.rt import parse_cpu_list, set_thread_placement
 
     cpu_set = parse_cpu_list(cpus)
     errors: list[str] = []
@@ -513,7 +513,7 @@ class Bench:
 
 
 def _place_dds_only(pid: int, prio: int) -> list[str]:
-    from exo_sim.sim_joint_driver_node import set_thread_placement
+    from exo_core.rt import set_thread_placement
 
     errors: list[str] = []
     for tid_dir in Path(f"/proc/{pid}/task").iterdir():

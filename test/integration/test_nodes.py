@@ -7,6 +7,7 @@ import math
 import os
 import re
 import subprocess
+import time
 from pathlib import Path
 from typing import Any
 
@@ -267,3 +268,70 @@ def test_controller_validates_run_time_parameter_changes(group: Any, probe: Any)
     assert kp() == [60.0, 70.0, 40.0]
     read_only = call(client.set_parameters([Parameter("chain", value="stance")])).results
     assert not read_only[0].successful
+
+
+def test_driver_lifecycle_without_autostart(group: Any, probe: Any) -> None:
+    """autostart:=false: nothing moves until configure and activate; deactivate stops time."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from sensor_msgs.msg import JointState
+
+    spec = NODES[("exo_sim", "sim_joint_driver")]
+    params = {**spec.parameters, "autostart": "false"}
+    group.start(spec.__class__(**{**spec.__dict__, "parameters": params}))
+    change = probe.node.create_client(ChangeState, "/sim_joint_driver/change_state")
+    get = probe.node.create_client(GetState, "/sim_joint_driver/get_state")
+    wait_until(
+        lambda: change.service_is_ready() and get.service_is_ready(),
+        60.0,
+        "the driver's lifecycle services",
+        probe.spin,
+        group.check_alive,
+    )
+    states: list[JointState] = []
+    probe.node.create_subscription(JointState, "/exo/joint_states", states.append, 100)
+
+    def call(client: Any, request: Any) -> Any:
+        future = client.call_async(request)
+        wait_until(future.done, 10.0, "the lifecycle service", probe.spin, group.check_alive)
+        return future.result()
+
+    def lifecycle_state() -> str:
+        return str(call(get, GetState.Request()).current_state.label)
+
+    def transition(transition_id: int) -> bool:
+        return bool(
+            call(change, ChangeState.Request(transition=Transition(id=transition_id))).success
+        )
+
+    def quiet_for(seconds: float) -> bool:
+        n = len(states)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            probe.spin(0.05)
+        return len(states) == n
+
+    assert lifecycle_state() == "unconfigured"
+    assert quiet_for(1.0) and not states
+    assert transition(Transition.TRANSITION_CONFIGURE)
+    assert lifecycle_state() == "inactive"
+    assert quiet_for(1.0) and not states
+    assert transition(Transition.TRANSITION_ACTIVATE)
+    assert lifecycle_state() == "active"
+    # Lockstep without a controller: the first state is offered every 0.1 s.
+    wait_until(lambda: len(states) >= 3, 10.0, "the offered state", probe.spin, group.check_alive)
+    assert transition(Transition.TRANSITION_DEACTIVATE)
+    assert lifecycle_state() == "inactive"
+    quiet_for(0.3)  # what was in flight
+    assert quiet_for(1.0)
+    assert group.stop(spec.name) == {spec.name: 0}
+
+
+def test_driver_refuses_a_bad_robot_file_with_exit_code_2(group: Any) -> None:
+    spec = NODES[("exo_sim", "sim_joint_driver")]
+    params = {**spec.parameters, "robot_file": "/nonexistent/robot.yaml"}
+    proc = group.start(spec.__class__(**{**spec.__dict__, "parameters": params}))
+    code = proc.popen.wait(timeout=60)
+    proc.streamer.join(timeout=5)
+    assert code == 2
+    assert "robot.yaml" in proc.streamer.tail()

@@ -26,7 +26,6 @@ from exo_sim.errors import (
 from exo_sim.plant import (
     JOINT_NAMES,
     TABLE2_TORQUE_MAX_NM,
-    CommandWatchdog,
     DynamicsModel,
     Integrator,
     JointLimits,
@@ -424,42 +423,3 @@ def test_time_is_step_count_times_period() -> None:
     assert result.t_s == 1.0
     plant.reset()
     assert plant.t_s == 0.0 and plant.step_count == 0
-
-
-# --- Watchdog ----------------------------------------------------------------------------
-
-
-def test_watchdog_holds_then_zeros_after_timeout() -> None:
-    watchdog = CommandWatchdog(3, timeout_s=0.01)
-    tau, fresh = watchdog.torque(0.0)
-    assert not fresh and not tau.any()
-    watchdog.update([1.0, -2.0, 3.0], now_s=0.0)
-    tau, fresh = watchdog.torque(0.005)
-    assert fresh
-    np.testing.assert_array_equal(tau, [1.0, -2.0, 3.0])
-    tau[0] = 99.0  # a copy: the held command is untouched
-    assert watchdog.torque(0.01)[0][0] == 1.0  # exactly at the timeout: still applied
-    tau, fresh = watchdog.torque(0.0101)
-    assert not fresh
-    np.testing.assert_array_equal(tau, 0.0)
-    assert not watchdog.torque(-0.5)[1]  # a command from the future (clock jump) is stale
-    watchdog.update([0.5, 0.5, 0.5], now_s=2.0)
-    assert watchdog.torque(2.001)[1]
-    watchdog.clear()
-    assert watchdog.torque(2.001)[1] is False
-    assert watchdog.last_arrival_s is None
-
-
-def test_watchdog_rejects_bad_commands_and_keeps_the_last_good_one() -> None:
-    watchdog = CommandWatchdog.from_config(PlantConfig(JOINT_NAMES, wide_limits(3)))
-    watchdog.update([1.0, 2.0, 3.0], now_s=0.0)
-    with pytest.raises(CommandRejected, match="shape"):
-        watchdog.update([1.0, 2.0], now_s=0.001)
-    with pytest.raises(CommandRejected, match="not finite"):
-        watchdog.update([1.0, math.nan, 3.0], now_s=0.001)
-    tau, fresh = watchdog.torque(0.002)
-    assert fresh
-    np.testing.assert_array_equal(tau, [1.0, 2.0, 3.0])
-    assert watchdog.last_arrival_s == 0.0
-    with pytest.raises(SimConfigError):
-        CommandWatchdog(3, timeout_s=0.0)

@@ -14,6 +14,15 @@ from exo_core.params import ParamSpec
 #: Parameters of `sim_joint_driver`.
 SIM_JOINT_DRIVER: Final = (
     ParamSpec(
+        "autostart",
+        True,
+        (
+            "configure and activate at start (lifecycle); false waits for "
+            "~/change_state (configure, then activate)"
+        ),
+        read_only=True,
+    ),
+    ParamSpec(
         "robot_file",
         "",
         "robot YAML (config/robots; required)",

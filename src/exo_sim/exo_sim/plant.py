@@ -273,7 +273,7 @@ class PlantConfig:
         limits: One JointLimits per joint, same order.
         dt_s: Control period (s); the command is held over it. A whole number of ns.
         substeps: Integration substeps per period (10 gives the 0.1 ms of docs/PAPERS.md).
-        command_timeout_s: Age after which the watchdog drops a command to zero torque
+        command_timeout_s: Age after which the driver loop drops a command to zero torque
             (s); at least one period.
         stop_restitution: Coefficient of restitution of the hard stops, in [0, 1):
             0 is an inelastic stop (outward velocity zeroed), e bounces back at -e·qd.
@@ -765,91 +765,3 @@ class SimulatedLeg:
         np.add(self._qd, self._tmp, self._qd)  # qd += h qdd(q, qd)
         np.multiply(self._qd, c_h, self._tmp)
         np.add(self._q, self._tmp, self._q)  # q += h qd (the updated velocity)
-
-
-class CommandWatchdog:
-    """Holds the last valid torque command and drops to zero torque when it goes stale.
-
-    The subscription callback calls :meth:`update` with a command already mapped by
-    :func:`validate_command`; the control timer calls :meth:`torque` each period. Once
-    the command is older than the timeout, or before any arrived, the watchdog returns
-    zero torque: the drive holds zero torque when commands stop arriving.
-    """
-
-    def __init__(self, n_joints: int, timeout_s: float) -> None:
-        """Create an empty watchdog.
-
-        Args:
-            n_joints: Number of joints of a command.
-            timeout_s: Maximum command age (s) still applied; positive.
-
-        Raises:
-            SimConfigError: If n_joints < 1 or the timeout is not positive and finite.
-        """
-        if isinstance(n_joints, bool) or not isinstance(n_joints, int) or n_joints < 1:
-            raise SimConfigError(f"n_joints must be a positive integer, got {n_joints!r}")
-        timeout = _require_finite(timeout_s, "timeout_s")
-        if timeout <= 0.0:
-            raise SimConfigError(f"timeout_s must be positive, got {timeout}")
-        self._n = n_joints
-        self._timeout_s = timeout
-        self._tau = np.zeros(n_joints)
-        self._arrival_s: float | None = None
-
-    @classmethod
-    def from_config(cls, config: PlantConfig) -> CommandWatchdog:
-        """Build a watchdog for the plant's joints and command timeout."""
-        return cls(config.n_joints, config.command_timeout_s)
-
-    @property
-    def timeout_s(self) -> float:
-        """Maximum command age still applied (s)."""
-        return self._timeout_s
-
-    @property
-    def last_arrival_s(self) -> float | None:
-        """Arrival time of the held command (s), None before the first one."""
-        return self._arrival_s
-
-    def update(self, tau_nm: npt.ArrayLike, now_s: float) -> None:
-        """Hold a new command.
-
-        Args:
-            tau_nm: Torques (N·m) in model order, shape (n,), all finite.
-            now_s: Arrival time (s) on the clock later passed to :meth:`torque`.
-
-        Raises:
-            CommandRejected: On a wrong shape, a non-finite torque or arrival time. The
-                previously held command is kept (and still ages).
-        """
-        tau = np.asarray(tau_nm, dtype=np.float64)
-        if tau.shape != (self._n,):
-            raise CommandRejected(f"torque command has shape {tau.shape}, expected ({self._n},)")
-        if not np.isfinite(tau).all():
-            raise CommandRejected(f"torque command is not finite: {tau.tolist()}")
-        if not math.isfinite(now_s):
-            raise CommandRejected(f"arrival time is not finite: {now_s}")
-        np.copyto(self._tau, tau)
-        self._arrival_s = float(now_s)
-
-    def torque(self, now_s: float) -> tuple[FloatArray, bool]:
-        """Return the torque to apply now and whether it is a fresh command.
-
-        Args:
-            now_s: Current time (s), same clock as :meth:`update`.
-
-        Returns:
-            ``(tau_nm, True)`` with a copy of the held command while its age is within
-            ``[0, timeout_s]``; ``(zeros, False)`` before any command, once it is older
-            than the timeout, or if it appears to come from the future (a clock jump).
-        """
-        if self._arrival_s is not None:
-            age_s = now_s - self._arrival_s
-            if 0.0 <= age_s <= self._timeout_s:
-                return self._tau.copy(), True
-        return np.zeros(self._n), False
-
-    def clear(self) -> None:
-        """Forget the held command (e.g. on deactivate or a simulation reset)."""
-        self._tau.fill(0.0)
-        self._arrival_s = None

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import enum
 import math
+import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -318,6 +320,88 @@ class DeadlineMonitor:
         """Clear the counters, the latency samples and a latched FAULT."""
         self._reset_counters()
         self.latency.clear()
+
+
+class StreakCountingMonitor(DeadlineMonitor):
+    """A DeadlineMonitor that also counts miss streaks by length (timing report only).
+
+    The rules and the status are DeadlineMonitor's; the counts tell how often a streak
+    longer than `streak_limit` began (by default the monitor's own max_consecutive_misses:
+    how often the loop would have faulted had each fault been cleared at once), and when
+    the first one began.
+    """
+
+    #: Upper bounds of the streak-length bins: 1, 2-5, 6-20, 21-100, longer.
+    BINS = (1, 5, 20, 100)
+
+    def __init__(
+        self,
+        period_s: float,
+        max_consecutive_misses: int,
+        max_miss_ratio: float,
+        window: int,
+        *,
+        deadline_s: float | None = None,
+        latency_capacity: int | None = None,
+        streak_limit: int = 0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        """As DeadlineMonitor, with the streak counts.
+
+        `streak_limit` 0 means max_consecutive_misses; `clock` stamps the first fault-long
+        streak (monotonic seconds).
+        """
+        super().__init__(
+            period_s,
+            max_consecutive_misses,
+            max_miss_ratio,
+            window,
+            deadline_s=deadline_s,
+            latency_capacity=latency_capacity,
+        )
+        if isinstance(streak_limit, bool) or not isinstance(streak_limit, int) or streak_limit < 0:
+            raise ConfigError(f"streak_limit must be a non-negative integer, got {streak_limit!r}")
+        self.streak_limit = streak_limit or max_consecutive_misses
+        self._clock = clock
+        self._reset_streaks()
+
+    def _reset_streaks(self) -> None:
+        self.streak_bins = [0] * (len(self.BINS) + 1)
+        self.fault_streaks = 0
+        self.first_fault_streak_at: float | None = None  # self._clock()
+        self._run = 0
+
+    def record(self, latency_s: float | None) -> DeadlineStatus:
+        """As DeadlineMonitor.record, counting the streak that ends or grows."""
+        status = super().record(latency_s)
+        run = self._streak  # the base class's current streak (no allocation per period)
+        if run == self.streak_limit + 1:
+            self.fault_streaks += 1
+            if self.first_fault_streak_at is None:
+                self.first_fault_streak_at = self._clock()
+        if run == 0 and self._run > 0:
+            index = next((i for i, b in enumerate(self.BINS) if self._run <= b), len(self.BINS))
+            self.streak_bins[index] += 1
+        self._run = run
+        return status
+
+    def streaks(self) -> dict[str, int]:
+        """Finished (and the ongoing) miss streaks by length, and how many were too long."""
+        bins = list(self.streak_bins)
+        if self._run > 0:
+            index = next((i for i, b in enumerate(self.BINS) if self._run <= b), len(self.BINS))
+            bins[index] += 1
+        labels = ("1", "2-5", "6-20", "21-100", ">100")
+        return {
+            "fault_long": self.fault_streaks,
+            "limit": self.streak_limit,
+            **{f"len_{k}": v for k, v in zip(labels, bins, strict=True)},
+        }
+
+    def reset(self) -> None:
+        """As DeadlineMonitor.reset, with the streak counts."""
+        super().reset()
+        self._reset_streaks()
 
 
 class LockstepClock:

@@ -1,0 +1,538 @@
+"""The joint driver's period loop, shared by the simulated and the real drivers (ROS-free).
+
+One `DriverLoop` runs in the driver's control thread. Each period it publishes the joints'
+state, takes the newest valid torque command and applies it to the joints for one period.
+The node around it validates commands (`submit`), publishes what the loop hands it, and
+serves the gate and the fault reset; the joints behind it are a simulated plant or the
+drives (`Joints`). Clock and sleep are injected, so the rules are unit-tested without
+ROS and without waiting.
+
+Modes:
+
+- lockstep (simulated time): a period is applied only once the command computed from its
+  state (matched by the state stamp) has come, or after `lockstep_command_wait_s` of
+  wall time with zero torque (counted missing). Before the first command the wait has no
+  limit, so a graph started slowly loses nothing.
+- real time: a period every `period_ns` of the clock with the newest command. Deadlines
+  are watched once the loop has closed (`arm_after_periods` answered periods in a row);
+  a miss streak longer than `max_consecutive_misses` latches a fault, and so do commands
+  that arrive but never close the loop within `arm_timeout_s` of the first one.
+
+Invariants: a latched fault (exo_core.safety.latch) makes every period apply zero torque
+until `clear_fault`; a command older than `command_timeout_s` is never applied (zero
+torque); the start gate, while closed, stops time (nothing is applied or published).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from exo_core import rt
+from exo_core.driver.report import ReportCounters, TimingReport
+from exo_core.errors import ConfigError, ExoError
+from exo_core.interfaces import NS_PER_S, DiagnosticLevel
+from exo_core.safety.latch import Fault, FaultCode, FaultLatch
+from exo_core.safety.timing import DeadlineStatus, StreakCountingMonitor
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Latency samples the once-a-second diagnostic summarises (2 s at 1 kHz): sorting the
+#: whole buffer (up to 1e5 samples) once a second held the GIL for ~2 ms.
+DIAG_LATENCY_SAMPLES = 2000
+#: Periods over which the monitor's miss ratio is taken.
+MISS_WINDOW = 1000
+#: States kept for matching an arriving command to its publication time.
+PUBLISHED_KEPT = 64
+
+
+class JointsFault(ExoError):  # noqa: N818 (a fault the loop latches, not a caller's error)
+    """The joints could not apply a period (a non-finite simulated state, a drive fault).
+
+    The loop latches `code` and applies zero torque from then on.
+    """
+
+    def __init__(self, code: FaultCode, reason: str) -> None:
+        super().__init__(reason)
+        self.code = code
+        self.reason = reason
+
+
+class Joints(Protocol):
+    """What the loop drives: a simulated plant or the drives."""
+
+    def stamp_ns(self) -> int:
+        """Stamp of the current state (simulated time in lockstep, wall time otherwise)."""
+        ...
+
+    def apply(self, tau_nm: FloatArray) -> FloatArray:
+        """Apply `tau_nm` for one period; return the torque actually applied (N·m).
+
+        Raises:
+            JointsFault: When the period could not be applied.
+        """
+        ...
+
+
+class Log(Protocol):
+    """The node's logger (rclpy's RcutilsLogger fits)."""
+
+    def info(self, message: str) -> bool | None:
+        """Log at INFO."""
+        ...
+
+    def warning(self, message: str) -> bool | None:
+        """Log at WARN."""
+        ...
+
+    def error(self, message: str) -> bool | None:
+        """Log at ERROR."""
+        ...
+
+
+#: publish(stamp_ns, tau_applied): hand a state to the node for publication.
+Publish = Callable[[int, FloatArray], None]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The loop's rules (the node builds it from its parameters)."""
+
+    n_joints: int
+    period_ns: int
+    lockstep: bool
+    command_timeout_s: float
+    lockstep_command_wait_s: float
+    start_gated: bool
+    deadline_s: float
+    max_consecutive_misses: int
+    max_miss_ratio: float
+    arm_after_periods: int
+    arm_timeout_s: float
+    latency_capacity: int
+    report_streak_limit: int = 0
+    republish_s: float = 0.1
+    """Wall time between offers of a state nobody answered yet, and the poll of a closed
+    gate or a latched lockstep loop (s)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type == "bool":
+                if not isinstance(value, bool):
+                    raise ConfigError(f"{f.name} must be a bool, got {value!r}")
+            elif f.type == "int":
+                if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                    raise ConfigError(f"{f.name} must be a non-negative integer, got {value!r}")
+            elif isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"{f.name} must be a number, got {value!r}")
+            elif not math.isfinite(value) or value < 0:
+                raise ConfigError(f"{f.name} must be finite and non-negative, got {value!r}")
+        for name in ("n_joints", "period_ns", "latency_capacity", "arm_after_periods"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("command_timeout_s", "lockstep_command_wait_s", "deadline_s", "republish_s"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.max_miss_ratio > 1:
+            raise ConfigError(f"max_miss_ratio must be in [0, 1], got {self.max_miss_ratio}")
+
+    @property
+    def period_s(self) -> float:
+        """Control period (s)."""
+        return self.period_ns / NS_PER_S
+
+
+@dataclass(frozen=True)
+class Health:
+    """The loop's diagnostic level and message."""
+
+    level: DiagnosticLevel
+    message: str
+
+
+class DriverLoop:
+    """The period loop of a joint driver; `run` is the control thread's target."""
+
+    def __init__(
+        self,
+        config: LoopConfig,
+        joints: Joints,
+        publish: Publish,
+        log: Log,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        sleep_until: Callable[[float], None] = rt.sleep_until,
+    ) -> None:
+        """A loop that has not started.
+
+        `clock` is monotonic seconds; `sleep_until` sleeps to a time of that clock (real
+        time); both are injected so tests need not wait.
+        """
+        self.config = config
+        self._joints = joints
+        self._publish_sink = publish
+        self._log = log
+        self._clock = clock
+        self._sleep_until = sleep_until
+        self.latch = FaultLatch()
+        self.monitor = StreakCountingMonitor(
+            config.period_s,
+            config.max_consecutive_misses,
+            config.max_miss_ratio,
+            window=MISS_WINDOW,
+            deadline_s=min(config.deadline_s, config.period_s),
+            latency_capacity=config.latency_capacity,
+            streak_limit=config.report_streak_limit,
+            clock=clock,
+        )
+        self.report = TimingReport(config.latency_capacity, clock)
+        self.joints_lock = threading.Lock()
+        """Held while the joints apply a period; hold it to reset them from another thread."""
+        # Shared between the node's callbacks and the loop thread (under _cond).
+        self._cond = threading.Condition(threading.Lock())
+        self._cmd_tau = np.zeros(config.n_joints)
+        self._cmd_state_ns = -1  # state stamp the newest valid command answers
+        self._cmd_arrival = -math.inf  # clock() of its arrival
+        self._published_at: dict[int, float] = {}
+        self._gate_open = not config.start_gated
+        self._stop = threading.Event()
+        # Counters since start (the report's window subtracts its start values).
+        self.steps = 0
+        self.missing = 0
+        self.zero_torque_periods = 0
+        self.rejected = 0
+        self.last_reject = ""
+        self._last_warning = -math.inf
+        self._rearm()
+
+    # -- the node's side ------------------------------------------------------------------
+
+    def submit(self, tau_nm: FloatArray, state_ns: int) -> None:
+        """A validated command computed from the state stamped `state_ns` (any thread)."""
+        arrival = self._clock()
+        with self._cond:
+            self._cmd_tau = tau_nm
+            self._cmd_state_ns = state_ns
+            self._cmd_arrival = arrival
+            self._cond.notify_all()
+            published = self._published_at.get(state_ns)
+        if published is not None:
+            # Timing report only: the latency of every first answer, also those that came
+            # after the period (the monitor sees a command only until the next period).
+            self.report.answered(state_ns, arrival - published)
+
+    def reject(self, reason: str) -> None:
+        """Count a command the node refused."""
+        self.rejected += 1
+        self.last_reject = reason
+
+    def set_gate(self, is_open: bool) -> bool:
+        """Open or close the start gate; return whether it was open.
+
+        Closing lets the period under way finish; then time stands still until it opens.
+        """
+        with self._cond:
+            was = self._gate_open
+            self._gate_open = is_open
+            self._cond.notify_all()
+        return was
+
+    @property
+    def gate_open(self) -> bool:
+        """Whether the start gate is open."""
+        with self._cond:
+            return self._gate_open
+
+    def fault(self, code: FaultCode, reason: str) -> None:
+        """Latch a fault (the first one stands until clear_fault); log it once."""
+        if self.latch.trip(code, reason, self._clock()):
+            fault = self.latch.fault
+            if fault is not None:
+                self.report.fault(fault, self.monitor.counters().periods)
+            self._log.error(f"safety fault: {code.value}: {reason}; holding zero torque")
+
+    def clear_fault(self) -> Fault | None:
+        """Clear the latched fault; return it (None if there was none).
+
+        The deadline watch re-arms (after the next answered streak) and the report starts
+        a new window with the monitor.
+        """
+        self._rearm()
+        self.monitor.reset()
+        self.report.reset(self.counters())
+        return self.latch.clear()
+
+    def restart(self) -> None:
+        """Let `run` be called again after stop() (the thread that ran must have ended).
+
+        Counters, the report and a latched fault carry over: stopping is not a reset.
+        """
+        self._stop.clear()
+
+    def stop(self) -> None:
+        """Ask the loop to end (it returns within a period or a wait)."""
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+
+    @property
+    def stopping(self) -> bool:
+        """Whether stop() was called."""
+        return self._stop.is_set()
+
+    def counters(self) -> ReportCounters:
+        """The loop's counters since start."""
+        return ReportCounters(self.steps, self.zero_torque_periods, self.rejected)
+
+    def timing_summary(self) -> dict[str, object]:
+        """The report window's figures (plain JSON types)."""
+        return self.report.summary(
+            self.monitor,
+            self.latch.fault,
+            self.counters(),
+            lockstep=self.config.lockstep,
+            max_consecutive_misses=self.config.max_consecutive_misses,
+        )
+
+    def health(self) -> Health:
+        """Diagnostic level and message.
+
+        ERROR while a fault is latched; WARN on missing, late or rejected commands, or a
+        real-time loop whose commands never close it; OK otherwise.
+        """
+        fault = self.latch.fault
+        if fault is not None:
+            return Health(DiagnosticLevel.ERROR, fault.reason)
+        c = self.monitor.counters()
+        if self.missing or self.rejected or c.window_miss_ratio > 0:
+            return Health(DiagnosticLevel.WARN, "commands missing, late or rejected")
+        if not self.config.lockstep and c.periods == 0 and self.report.arrivals.count > 0:
+            # The monitor arms once the loop has closed, so a loop that never answers in
+            # time is not watched at all (docs/LOOP_TIMING.md).
+            return Health(
+                DiagnosticLevel.WARN,
+                f"deadline monitor not armed: {self.report.arrivals.count} commands "
+                "arrived, none within its period",
+            )
+        return Health(DiagnosticLevel.OK, "running")
+
+    def diagnostic_values(self) -> dict[str, object]:
+        """The loop's figures for /diagnostics (strings and numbers)."""
+        c = self.monitor.counters()
+        lat = self.monitor.latency.summary(last=DIAG_LATENCY_SAMPLES)
+        values: dict[str, object] = {
+            "mode": "lockstep" if self.config.lockstep else "realtime",
+            "gate": "open" if self.gate_open else "closed",
+            "steps": self.steps,
+            "rejected_commands": self.rejected,
+            "last_rejection": self.last_reject,
+            "missing_commands": self.missing + c.missing,
+            "late_commands": c.late,
+            "zero_torque_periods": self.zero_torque_periods,
+        }
+        if lat is not None:
+            values.update(
+                latency_p50_ms=f"{lat.p50_s * 1e3:.3f}",
+                latency_p99_ms=f"{lat.p99_s * 1e3:.3f}",
+                latency_max_ms=f"{lat.max_s * 1e3:.3f}",
+            )
+        if not self.config.lockstep:
+            values.update(
+                latency_p999_ms=f"{lat.p999_s * 1e3:.3f}" if lat else "",
+                periods=c.periods,
+                on_time_share=f"{c.on_time / c.periods:.5f}" if c.periods else "",
+                longest_miss_streak=c.longest_streak,
+                loop_rate_hz=f"{self.report.rate_hz(self.counters()):.1f}",
+            )
+        return values
+
+    # -- the control thread ---------------------------------------------------------------
+
+    def run(self) -> None:
+        """Run until stop(); a loop that raises latches LOOP_DIED and re-raises."""
+        try:
+            if self.config.lockstep:
+                self._lockstep_loop()
+            else:
+                self._realtime_loop()
+        except Exception as exc:
+            if self._stop.is_set():
+                return  # shutting down: the node's context went away under the loop
+            self.fault(FaultCode.LOOP_DIED, f"driver loop died: {exc!r}")
+            raise
+
+    def _zeros(self) -> FloatArray:
+        return np.zeros(self.config.n_joints)
+
+    def _publish(self, stamp_ns: int, tau_applied: FloatArray) -> None:
+        t_pub = self._clock()
+        if not self.config.lockstep:  # timing report only: the achieved period
+            self.report.published(t_pub)
+        with self._cond:
+            self._published_at[stamp_ns] = t_pub
+            if len(self._published_at) > PUBLISHED_KEPT:
+                for key in sorted(self._published_at)[: PUBLISHED_KEPT // 2]:
+                    del self._published_at[key]
+        self._publish_sink(stamp_ns, tau_applied)
+
+    def _apply(self, tau: FloatArray) -> FloatArray:
+        try:
+            with self.joints_lock:
+                applied = self._joints.apply(tau)
+        except JointsFault as exc:
+            self.fault(exc.code, exc.reason)
+            return self._zeros()
+        self.steps += 1
+        return applied
+
+    def _warn(self, message: str) -> None:
+        """A warning at most once a second (the loop may repeat it every period)."""
+        now = self._clock()
+        if now - self._last_warning >= 1.0:
+            self._last_warning = now
+            self._log.warning(message)
+
+    def _wait_gate(self) -> bool:
+        """Block while the start gate is closed; False when the loop is stopping."""
+        with self._cond:
+            while not self._gate_open and not self._stop.is_set():
+                self._cond.wait(self.config.republish_s)
+        return not self._stop.is_set()
+
+    def _rearm(self) -> None:
+        """Start watching deadlines afresh: armed after the next answered streak."""
+        self._armed = False
+        self._streak = 0  # periods answered in a row before the watch is armed
+        self._first_answer: float | None = None
+
+    # lockstep
+
+    def _lockstep_loop(self) -> None:
+        tau_applied = self._zeros()
+        started = False  # simulated time stands still until the first command
+        while not self._stop.is_set():
+            if not self._wait_gate():
+                return
+            stamp = self._joints.stamp_ns()
+            self._publish(stamp, tau_applied)
+            answered, tau = self._wait_command(stamp, started)
+            if self._stop.is_set():
+                return
+            started = True
+            if self.latch.active:
+                # Latched fault (the plant refuses to step until a reset): offer the state
+                # at the republish rate instead of spinning on it.
+                self._stop.wait(self.config.republish_s)
+                continue
+            if not answered:
+                self.zero_torque_periods += 1
+                self.missing += 1
+                self._warn(
+                    f"no command for the state at t={stamp / NS_PER_S:.3f} s within "
+                    f"{self.config.lockstep_command_wait_s:.2f} s; integrating with zero torque"
+                )
+                tau = self._zeros()
+            tau_applied = self._apply(tau)
+
+    def _wait_command(self, stamp: int, started: bool) -> tuple[bool, FloatArray]:
+        """Wait for the command answering the state `stamp` (lockstep).
+
+        Before the first command ever arrives the wait has no limit: behind the start
+        gate (the graph was connected before it opened) each state is published once;
+        without it (manual start) the state is offered again every republish_s until
+        someone answers. Afterwards the wait ends after lockstep_command_wait_s.
+        """
+        deadline = time.monotonic() + self.config.lockstep_command_wait_s
+        with self._cond:
+            while self._cmd_state_ns != stamp and not self._stop.is_set():
+                if started:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        break
+                    self._cond.wait(remaining)
+                elif not self._cond.wait(self.config.republish_s) and not self.config.start_gated:
+                    self._cond.release()
+                    try:
+                        self._publish(stamp, self._zeros())
+                    finally:
+                        self._cond.acquire()
+            return self._cmd_state_ns == stamp, self._cmd_tau.copy()
+
+    # real time
+
+    def _realtime_loop(self) -> None:
+        period_s = self.config.period_s
+        tau_applied = self._zeros()
+        if not self._wait_gate():
+            return
+        next_t = self._clock()
+        self._rearm()
+        stamp = self._joints.stamp_ns()
+        self._publish(stamp, tau_applied)
+        while not self._stop.is_set():
+            next_t += period_s
+            self._sleep_until(next_t)
+            if not self.gate_open:
+                # Gate closed (end of a recorded run): the joints stand still, no state is
+                # published; on reopening the loop starts afresh.
+                if not self._wait_gate():
+                    return
+                next_t = self._clock()
+                self._rearm()
+                self.monitor.reset()
+            now = self._clock()
+            tau = self._realtime_period(stamp, now)
+            tau_applied = self._apply(tau)
+            if now - next_t > 10 * period_s:  # far behind (machine stalled): resynchronise
+                next_t = now
+            stamp = self._joints.stamp_ns()
+            self._publish(stamp, tau_applied)
+
+    def _realtime_period(self, stamp: int, now: float) -> FloatArray:
+        """The deadline and fault rules of one real-time period.
+
+        Returns the torque to apply for the period after the state `stamp`, judged at
+        `now`: the newest command, or zeros when a fault is latched or it is too old.
+        """
+        with self._cond:
+            answered = self._cmd_state_ns == stamp
+            latency = self._cmd_arrival - self._published_at.get(stamp, now) if answered else None
+            tau = self._cmd_tau.copy()
+            age = now - self._cmd_arrival
+        self._streak = self._streak + 1 if answered else 0
+        if answered and self._first_answer is None:
+            self._first_answer = now
+        if not self._armed and self._streak >= self.config.arm_after_periods:
+            self._armed = True
+            self._log.info(f"loop closed; deadline watch armed after {self._streak} periods")
+        elif (
+            not self._armed
+            and self._first_answer is not None
+            and now - self._first_answer > self.config.arm_timeout_s
+        ):
+            # Commands arrive but never on time for long: as unsafe as a missed streak.
+            self.fault(
+                FaultCode.LOOP_NEVER_CLOSED,
+                f"control loop never met its deadline for {self.config.arm_after_periods} "
+                f"periods in a row within {self.config.arm_timeout_s:.1f} s of the first command",
+            )
+        status = self.monitor.record(latency) if self._armed else DeadlineStatus.OK
+        if status is DeadlineStatus.FAULT:
+            c = self.monitor.counters()
+            self.fault(
+                FaultCode.DEADLINE_STREAK,
+                f"control loop missed {c.consecutive_misses} deadlines in a row "
+                f"({c.late} late, {c.missing} missing of {c.periods})",
+            )
+        if self.latch.active or age > self.config.command_timeout_s:
+            self.zero_torque_periods += 1
+            return self._zeros()
+        return tau

@@ -1,0 +1,329 @@
+"""The joint driver's period loop (exo_core.driver.loop), without ROS and without waiting.
+
+The joints are a recorder of what was applied; the "controller" answers from inside the
+publish callback (the loop calls it with no lock held), so a lockstep run of many
+periods takes milliseconds; real time runs on a fake clock that `sleep_until` advances.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+from exo_core.driver.loop import DriverLoop, FloatArray, JointsFault, LoopConfig
+from exo_core.errors import ConfigError
+from exo_core.interfaces import DiagnosticLevel
+from exo_core.safety.latch import FaultCode
+
+PERIOD_NS = 1_000_000
+N = 3
+
+
+def config(**changes: Any) -> LoopConfig:
+    base = LoopConfig(
+        n_joints=N,
+        period_ns=PERIOD_NS,
+        lockstep=True,
+        command_timeout_s=0.05,
+        lockstep_command_wait_s=0.05,
+        start_gated=False,
+        deadline_s=0.0005,
+        max_consecutive_misses=5,
+        max_miss_ratio=0.5,
+        arm_after_periods=3,
+        arm_timeout_s=0.5,
+        latency_capacity=1000,
+        republish_s=0.01,
+    )
+    return dataclasses.replace(base, **changes)
+
+
+class FakeClock:
+    """Monotonic seconds that move only when the loop sleeps (or a test says so)."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+    def sleep_until(self, t: float) -> None:
+        self.t = max(self.t, t)
+
+
+class Log:
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def info(self, message: str) -> None:
+        self.lines.append(("info", message))
+
+    def warning(self, message: str) -> None:
+        self.lines.append(("warning", message))
+
+    def error(self, message: str) -> None:
+        self.lines.append(("error", message))
+
+
+class Joints:
+    """Applies nothing; records each torque; stops the loop after `periods`."""
+
+    def __init__(self, periods: int, realtime_clock: FakeClock | None = None) -> None:
+        self.periods = periods
+        self.applied: list[FloatArray] = []
+        self.loop: DriverLoop | None = None
+        self.fail_at: int | None = None
+        self._clock = realtime_clock
+
+    def stamp_ns(self) -> int:
+        if self._clock is not None:
+            return round(self._clock.t * 1e9)
+        return len(self.applied) * PERIOD_NS
+
+    def apply(self, tau_nm: FloatArray) -> FloatArray:
+        if self.fail_at is not None and len(self.applied) == self.fail_at:
+            self.fail_at = None  # fails once: the latch, not the joints, keeps torque off
+            raise JointsFault(FaultCode.INTEGRATION, "integration failed: nan")
+        self.applied.append(np.array(tau_nm))
+        if len(self.applied) >= self.periods and self.loop is not None:
+            self.loop.stop()
+        return np.array(tau_nm)
+
+
+def make(
+    cfg: LoopConfig,
+    periods: int,
+    answer: Callable[[DriverLoop, int], None] | None,
+    clock: FakeClock | None = None,
+) -> tuple[DriverLoop, Joints, Log, list[int]]:
+    joints = Joints(periods, clock if not cfg.lockstep else None)
+    log = Log()
+    published: list[int] = []
+    holder: list[DriverLoop] = []
+
+    def publish(stamp_ns: int, _tau: FloatArray) -> None:
+        published.append(stamp_ns)
+        if answer is not None:
+            answer(holder[0], stamp_ns)
+
+    kwargs: dict[str, Any] = {}
+    if clock is not None:
+        kwargs = {"clock": clock, "sleep_until": clock.sleep_until}
+    loop = DriverLoop(cfg, joints, publish, log, **kwargs)
+    holder.append(loop)
+    joints.loop = loop
+    return loop, joints, log, published
+
+
+def command_for(stamp_ns: int) -> FloatArray:
+    """A torque that tells which state it answers."""
+    return np.full(N, stamp_ns / PERIOD_NS + 1.0)
+
+
+def answer_all(loop: DriverLoop, stamp_ns: int) -> None:
+    loop.submit(command_for(stamp_ns), stamp_ns)
+
+
+def run_in_thread(loop: DriverLoop, timeout_s: float = 10.0) -> None:
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if thread.is_alive():
+        loop.stop()
+        thread.join(2.0)
+        pytest.fail("the loop did not end")
+
+
+# -- configuration -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"n_joints": 0},
+        {"period_ns": 0},
+        {"command_timeout_s": float("nan")},
+        {"command_timeout_s": 0.0},
+        {"deadline_s": -1.0},
+        {"max_miss_ratio": 1.5},
+        {"lockstep": 1},
+        {"max_consecutive_misses": True},
+        {"arm_timeout_s": float("inf")},
+        {"latency_capacity": 0},
+    ],
+)
+def test_bad_configuration_is_refused(change: dict[str, Any]) -> None:
+    with pytest.raises(ConfigError):
+        config(**change)
+
+
+# -- lockstep ------------------------------------------------------------------------------
+
+
+def test_lockstep_applies_exactly_the_command_of_each_state() -> None:
+    loop, joints, _, published = make(config(), 200, answer_all)
+    run_in_thread(loop)
+    assert len(joints.applied) == 200
+    for i, tau in enumerate(joints.applied):
+        np.testing.assert_array_equal(tau, command_for(i * PERIOD_NS))
+    assert published[:200] == [i * PERIOD_NS for i in range(200)]
+    assert loop.missing == 0 and loop.zero_torque_periods == 0
+    assert loop.health().level is DiagnosticLevel.OK
+
+
+def test_lockstep_missing_command_is_a_counted_zero_torque_period() -> None:
+    def answer_but_the_fifth(loop: DriverLoop, stamp_ns: int) -> None:
+        if stamp_ns != 5 * PERIOD_NS:
+            answer_all(loop, stamp_ns)
+
+    loop, joints, log, _ = make(config(), 10, answer_but_the_fifth)
+    run_in_thread(loop)
+    np.testing.assert_array_equal(joints.applied[5], np.zeros(N))
+    np.testing.assert_array_equal(joints.applied[6], command_for(6 * PERIOD_NS))
+    assert loop.missing == 1 and loop.zero_torque_periods == 1
+    assert any(level == "warning" and "no command" in m for level, m in log.lines)
+    assert loop.health().level is DiagnosticLevel.WARN
+
+
+def test_lockstep_waits_without_limit_for_the_first_command() -> None:
+    """Before the first answer the state is offered again (manual start), nothing applied."""
+    offers: list[int] = []
+
+    def answer_after_three_offers(loop: DriverLoop, stamp_ns: int) -> None:
+        offers.append(stamp_ns)
+        if len(offers) >= 4:
+            answer_all(loop, stamp_ns)
+
+    loop, joints, _, _ = make(config(lockstep_command_wait_s=0.01), 3, answer_after_three_offers)
+    run_in_thread(loop)
+    assert offers[:4] == [0, 0, 0, 0]  # 3 unanswered offers of the first state
+    assert loop.missing == 0
+    np.testing.assert_array_equal(joints.applied[0], command_for(0))
+
+
+def test_closed_gate_stops_time_until_it_opens() -> None:
+    loop, joints, _, published = make(config(start_gated=True), 5, answer_all)
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    thread.join(0.1)
+    assert published == [] and joints.applied == [] and not loop.gate_open
+    assert loop.set_gate(True) is False
+    thread.join(5.0)
+    assert not thread.is_alive()
+    assert len(joints.applied) == 5
+
+
+def test_joints_fault_latches_and_no_period_is_applied_after_it() -> None:
+    loop, joints, log, _ = make(config(), 10_000, answer_all)
+    joints.fail_at = 4
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    deadline = 5.0
+    while loop.latch.fault is None and deadline > 0:
+        thread.join(0.01)
+        deadline -= 0.01
+    thread.join(0.1)  # a latched lockstep loop offers its state; it applies nothing
+    loop.stop()
+    thread.join(2.0)
+    assert len(joints.applied) == 4
+    fault = loop.latch.fault
+    assert fault is not None and fault.code is FaultCode.INTEGRATION
+    assert loop.health().level is DiagnosticLevel.ERROR
+    assert sum(1 for level, _ in log.lines if level == "error") == 1
+    summary = loop.timing_summary()
+    assert summary["fault_code"] == "integration_failed"
+    assert [f["code"] for f in summary["faults"]] == ["integration_failed"]  # type: ignore[attr-defined]
+
+
+def test_a_loop_that_raises_latches_loop_died_and_reraises() -> None:
+    def explode(_loop: DriverLoop, _stamp: int) -> None:
+        raise RuntimeError("publisher gone")
+
+    loop, _, _, _ = make(config(), 5, explode)
+    with pytest.raises(RuntimeError):
+        loop.run()
+    assert loop.latch.fault is not None and loop.latch.fault.code is FaultCode.LOOP_DIED
+
+
+# -- real time -----------------------------------------------------------------------------
+
+
+def realtime(**changes: Any) -> LoopConfig:
+    return config(lockstep=False, **changes)
+
+
+def test_realtime_answers_on_time_are_applied_and_arm_the_watch() -> None:
+    clock = FakeClock()
+    loop, joints, log, published = make(realtime(), 50, _answer_rt(), clock)
+    loop.run()
+    assert len(joints.applied) == 50
+    # Each period applies the command of the state published before it.
+    for i, tau in enumerate(joints.applied):
+        np.testing.assert_array_equal(tau, _rt_command(published[i]))
+    c = loop.monitor.counters()
+    assert c.on_time == c.periods == 50 - 3 + 1  # armed at the 3rd answered period
+    assert any("armed after 3 periods" in m for _, m in log.lines)
+    assert loop.health().level is DiagnosticLevel.OK
+
+
+def _rt_command(stamp_ns: int) -> FloatArray:
+    """A non-zero torque that tells which state it answers."""
+    return np.full(N, float((stamp_ns // PERIOD_NS) % 1000 + 1))
+
+
+def _answer_rt(skip_from: int | None = None) -> Callable[[DriverLoop, int], None]:
+    count = [0]
+
+    def answer(loop: DriverLoop, stamp_ns: int) -> None:
+        count[0] += 1
+        if skip_from is None or count[0] < skip_from:
+            loop.submit(_rt_command(stamp_ns), stamp_ns)
+
+    return answer
+
+
+def test_realtime_miss_streak_latches_a_fault_and_zero_torque() -> None:
+    clock = FakeClock()
+    # Answers stop after the 20th state: the 6th miss in a row (> 5) is the fault.
+    loop, joints, _, _ = make(realtime(command_timeout_s=1.0), 40, _answer_rt(21), clock)
+    loop.run()
+    fault = loop.latch.fault
+    assert fault is not None and fault.code is FaultCode.DEADLINE_STREAK
+    assert "missed 6 deadlines in a row" in fault.reason
+    first_zero = next(i for i, tau in enumerate(joints.applied) if not tau.any())
+    assert first_zero == 25  # periods 20..24 keep the last command (not yet too old)
+    assert all(not tau.any() for tau in joints.applied[first_zero:])
+    assert loop.health().level is DiagnosticLevel.ERROR
+    cleared = loop.clear_fault()
+    assert cleared is not None and cleared.code is FaultCode.DEADLINE_STREAK
+    assert loop.latch.fault is None and loop.monitor.counters().periods == 0
+
+
+def test_realtime_stale_command_is_never_applied() -> None:
+    clock = FakeClock()
+    # 50 ms timeout at 1 ms: answers stop after state 10; from 51 periods on, zeros.
+    loop, joints, _, _ = make(realtime(max_consecutive_misses=1000), 80, _answer_rt(11), clock)
+    loop.run()
+    assert loop.latch.fault is None
+    applied_nonzero = [i for i, tau in enumerate(joints.applied) if tau.any()]
+    assert max(applied_nonzero) <= 10 + 50
+    assert all(not tau.any() for tau in joints.applied[62:])
+
+
+def test_realtime_loop_that_never_closes_is_a_fault() -> None:
+    clock = FakeClock()
+
+    def every_other(loop: DriverLoop, stamp_ns: int) -> None:
+        if (stamp_ns // PERIOD_NS) % 2 == 0:
+            loop.submit(_rt_command(stamp_ns), stamp_ns)
+
+    loop, _, _, _ = make(realtime(arm_timeout_s=0.1), 300, every_other, clock)
+    loop.run()
+    fault = loop.latch.fault
+    assert fault is not None and fault.code is FaultCode.LOOP_NEVER_CLOSED
+    assert fault.at_s == pytest.approx(100.0 + 0.101, abs=0.003)
