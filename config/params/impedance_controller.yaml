@@ -3,7 +3,7 @@
 impedance_controller:
   ros__parameters:
     chain: swing                      # swing (hanging chain, hip fixed) or stance
-    kp: [80.0, 80.0, 50.0]            # N·m/rad, Figure 12 / Section 6 of the single-leg paper
+    kp: [80.0, 80.0, 50.0]            # N·m/rad, Figure 12 / Section 6 of Sarajchi & Sirlantzis
     kd: [12.0, 12.0, 2.0]             # N·m·s/rad
     kp_max: [300.0, 300.0, 150.0]     # ceilings a run-time change may not pass
     kd_max: [30.0, 30.0, 3.0]         # ankle Kd <= 3: the 1 kHz stability margin (docs/PAPERS.md)

@@ -1,7 +1,7 @@
 """`ros2 run exo_control impedance_controller`: the gravity-compensating impedance controller.
 
-A thin shell around `exo_control.impedance.ImpedanceController` (Eq. 23 of the
-single-leg paper, u = Kp(q_ref - q) + Kd(qd_ref - qd) + G(q), with G from the pinocchio
+A thin shell around `exo_control.impedance.ImpedanceController` (Eq. 23 of Sarajchi &
+Sirlantzis, u = Kp(q_ref - q) + Kd(qd_ref - qd) + G(q), with G from the pinocchio
 model of the robot file). Event-driven: it computes one command for each joint state it
 receives, so the state-to-command latency is one callback, not a timer phase.
 

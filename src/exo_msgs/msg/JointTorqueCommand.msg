@@ -1,5 +1,5 @@
 # Joint torque command of the impedance controller on /exo/joint_torque_command.
-# Eq. 23 of the single-leg paper: effort = Kp(q_ref - q) + Kd(qd_ref - qd) + G(q),
+# Eq. 23 of Sarajchi & Sirlantzis: effort = Kp(q_ref - q) + Kd(qd_ref - qd) + G(q),
 # after saturation. Arrays are parallel to `name`; efforts in N*m.
 std_msgs/Header header
 # Stamp of the sensor_msgs/JointState this command was computed from: the driver uses it

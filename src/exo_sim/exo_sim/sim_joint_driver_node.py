@@ -3,8 +3,9 @@
 A thin shell: the period loop, its deadline and fault rules and the timing report are
 `exo_core.driver.loop.DriverLoop` (shared with the real driver); the joints behind it
 are `exo_sim.plant.SimulatedLeg`, the rigid-body dynamics of the coupled child +
-exoskeleton leg from the robot file (Eq. 20 of Plaza et al., the single-leg paper) with
-the actuator limits of its Table 2 and the range of motion as hard stops.
+exoskeleton leg from the robot file (Eq. 20 of Sarajchi & Sirlantzis, the SLE paper of
+docs/PAPERS.md) with the actuator limits of its Table 2 and the range of motion as hard
+stops.
 
 Lifecycle: configure builds the plant and the loop from the parameters (a bad robot file
 or parameter fails the transition with the reason logged); activate starts the control
