@@ -235,11 +235,12 @@ def main() -> int:
                 f"[{name}] for comparison, deserialize_cdr per message: {rate:,.0f} msg/s "
                 f"(would need {messages / rate:.1f} s for the decode alone)"
             )
-            hip = run.metrics["tracking"]["joints"]["hip"]
-            print(
-                f"[{name}] sanity: {run.metrics['segments']['count']} segments, "
-                f"hip RMS {hip['rms_error_deg']:.3f} deg"
-            )
+            tracking, segments = run.metrics.tracking, run.metrics.segments
+            hip = tracking.joints["hip"].rms_error_deg if tracking is not None else None
+            if segments is None or hip is None:
+                print(f"[{name}] sanity: FAILED, no tracking of the hip")
+            else:
+                print(f"[{name}] sanity: {segments.count} segments, hip RMS {hip:.3f} deg")
     finally:
         if args.keep is None:
             shutil.rmtree(base, ignore_errors=True)

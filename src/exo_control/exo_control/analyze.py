@@ -20,7 +20,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 from exo_control.analysis.bag_reader import (
     DEFAULT_TOPICS,
@@ -29,10 +29,10 @@ from exo_control.analysis.bag_reader import (
     load_exo_bag,
     resolve_topics,
 )
-from exo_control.analysis.completeness import check_recording
+from exo_control.analysis.completeness import Completeness, check_recording
 from exo_control.analysis.config import DEFAULT_JOINT_LIMITS_RAD, MetricsConfig
-from exo_control.analysis.metrics import compute_metrics
-from exo_control.analysis.report import ReportFiles, summary_text, write_report
+from exo_control.analysis.metrics import BagMetrics, compute_metrics
+from exo_control.analysis.report import AnalysisStats, ReportFiles, summary_text, write_report
 from exo_control.errors import AnalysisError
 
 #: Bags with fewer messages than this read without a progress bar.
@@ -95,9 +95,19 @@ class ProgressBar:
 
 @dataclass
 class AnalysisRun:
-    """Result of `run_analysis`, with the time each stage took."""
+    """Result of `run_analysis`, with the time each stage took.
 
-    metrics: dict[str, Any]
+    Attributes:
+        metrics: The sections.
+        recording: The verdict on the recording's completeness.
+        files: What was written.
+        messages: Messages of the topics read.
+        seconds: Stage (``read_s``, ``metrics_s``, ``plots_s``, ``report_s``,
+            ``total_s``) to its wall time.
+    """
+
+    metrics: BagMetrics
+    recording: Completeness
     files: ReportFiles
     messages: int
     seconds: dict[str, float] = field(default_factory=dict)
@@ -232,7 +242,7 @@ def run_analysis(
         progress: Progress callback of the read.
 
     Returns:
-        The metrics, the files and the stage timings.
+        The metrics, the recording verdict, the files and the stage timings.
 
     Raises:
         AnalysisError: Missing or unreadable bag, no joint states, bad topics, or the
@@ -248,8 +258,8 @@ def run_analysis(
     data = load_exo_bag(bag, specs, store=store, progress=progress, not_selected=left_out)
     t1 = time.perf_counter()
     seconds["read_s"] = t1 - t0
-    metrics = compute_metrics(data, cfg).to_dict()
-    metrics["recording"] = check_recording(data, bag).as_dict()
+    metrics = compute_metrics(data, cfg)
+    recording = check_recording(data, bag)
     t2 = time.perf_counter()
     seconds["metrics_s"] = t2 - t1
     written = {}
@@ -265,16 +275,16 @@ def run_analysis(
     t3 = time.perf_counter()
     seconds["plots_s"] = t3 - t2
     read_messages = sum(data.info.message_counts.get(topic, 0) for topic in data.topics.values())
-    metrics["analysis"] = {
-        "messages_read": read_messages,
-        "read_s": seconds["read_s"],
-        "metrics_s": seconds["metrics_s"],
-        "plots_s": seconds["plots_s"],
-    }
-    files = write_report(metrics, outdir, written)
+    stats = AnalysisStats(
+        messages_read=read_messages,
+        read_s=seconds["read_s"],
+        metrics_s=seconds["metrics_s"],
+        plots_s=seconds["plots_s"],
+    )
+    files = write_report(metrics, outdir, written, recording=recording, stats=stats)
     seconds["report_s"] = time.perf_counter() - t3
     seconds["total_s"] = time.perf_counter() - t0
-    return AnalysisRun(metrics, files, read_messages, seconds)
+    return AnalysisRun(metrics, recording, files, read_messages, seconds)
 
 
 def recover_if_needed(bag: Path, *, quiet: bool = False) -> Path:
@@ -339,13 +349,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if bar is not None:
         bar.close()
     if not args.quiet:
-        sys.stdout.write(summary_text(run.metrics, run.files.report_md))
+        sys.stdout.write(summary_text(run.metrics, run.files.report_md, run.recording))
         total = run.seconds["total_s"]
         sys.stdout.write(
             f"  analysed {run.messages} messages in {total:.2f} s "
             f"({run.messages / max(total, 1e-9):,.0f} msg/s)\n"
         )
-    problems = run.metrics["recording"]["problems"]
+    problems = run.recording.problems
     for problem in problems:
         sys.stderr.write(f"analyze: recording incomplete: {problem}\n")
     return EXIT_INCOMPLETE if problems else EXIT_OK

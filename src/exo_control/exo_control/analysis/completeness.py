@@ -216,32 +216,30 @@ def check_recording(data: ExoBagData, bag: Path) -> Completeness:
     )
 
 
-def render_completeness(rec: Mapping[str, Any]) -> list[str]:
-    """The report.md lines of the verdict (from `Completeness.as_dict`)."""
-    verdict = "complete" if rec["complete"] else "INCOMPLETE"
-    first = rec.get("from_first_sample")
-    start = {True: "yes", False: "no", None: "not known"}[first]
+def render_completeness(rec: Completeness) -> list[str]:
+    """The report.md lines of the verdict."""
+    verdict = "complete" if rec.complete else "INCOMPLETE"
+    known = {True: "yes", False: "no", None: "not known"}
     lines = [
         f"## Recording: {verdict}",
         "",
-        f"- from the first sample: {start}; closed by the recorder: "
-        f"{ {True: 'yes', False: 'no', None: 'not known'}[rec.get('closed')] }",
-        f"- joint states from {rec.get('first_state_s')} s to {rec.get('last_state_s')} s",
-        f"- checked against: {', '.join(rec.get('sources', [])) or 'nothing (no summary)'}",
+        f"- from the first sample: {known[rec.from_first_sample]}; closed by the recorder: "
+        f"{known[rec.closed]}",
+        f"- joint states from {rec.first_state_s} s to {rec.last_state_s} s",
+        f"- checked against: {', '.join(rec.sources) or 'nothing (no summary)'}",
     ]
-    problems = rec.get("problems", [])
-    for p in problems[:MAX_LISTED]:
+    for p in rec.problems[:MAX_LISTED]:
         lines.append(f"- **missing**: {p}")
-    if len(problems) > MAX_LISTED:
-        lines.append(f"- ... {len(problems) - MAX_LISTED} more in metrics.json")
-    lines += [f"- note: {n}" for n in rec.get("notes", [])]
+    if len(rec.problems) > MAX_LISTED:
+        lines.append(f"- ... {len(rec.problems) - MAX_LISTED} more in metrics.json")
+    lines += [f"- note: {n}" for n in rec.notes]
     lines += [
         "",
         "| topic | in bag | published | first # | missing | lost |",
         "|---|---|---|---|---|---|",
     ]
-    for t in rec.get("topics", []):
-        cells = [t["topic"], t["in_bag"], t["published"], t["first_seq"], t["missing"], t["lost"]]
+    for t in rec.topics:
+        cells = [t.topic, t.in_bag, t.published, t.first_seq, t.missing, t.lost]
         lines.append("| " + " | ".join("-" if c is None else str(c) for c in cells) + " |")
     lines.append("")
     return lines

@@ -1,37 +1,39 @@
 """Report directory of one run: ``metrics.json``, ``report.md`` with tables and figures.
 
-The summary printed by the CLI comes from `summary_text`.
+`write_report` writes both files from the typed results: ``metrics.json`` is
+`BagMetrics.to_dict` with the recording verdict, the analysis timings and the figure
+names appended; ``report.md`` is `render_markdown`: the title, the verdict, the bag, the
+status of every section, then each computed section (`report_sections`). The summary
+printed by the CLI comes from `summary_text`.
 """
 
 from __future__ import annotations
 
 import json
-import math
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from exo_control.analysis.completeness import render_completeness
+from exo_control.analysis.completeness import Completeness, render_completeness
+from exo_control.analysis.metrics import BagMetrics
+from exo_control.analysis.report_sections import (
+    fmt,
+    render_cables,
+    render_diagnostics,
+    render_faults,
+    render_footplates,
+    render_gait,
+    render_joint_limits,
+    render_loop_timing,
+    render_segments,
+    render_torque,
+    render_tracking,
+    table,
+)
+from exo_control.analysis.sections import Section
 from exo_control.analysis.sections.common import to_json
 from exo_control.errors import AnalysisError
-
-#: Sections in report order, with their title.
-SECTIONS: tuple[tuple[str, str], ...] = (
-    ("tracking", "Tracking"),
-    ("segments", "Step segments"),
-    ("torque", "Torque"),
-    ("joint_limits", "Joint limits"),
-    ("loop_timing", "Loop timing"),
-    ("gait", "Gait"),
-    ("cables", "Cable tensions"),
-    ("footplates", "Footplates"),
-    ("faults", "Supervisor faults"),
-    ("diagnostics", "Diagnostics"),
-)
-#: Rows of the step-segment table written to report.md (metrics.json has them all).
-MAX_SEGMENT_ROWS = 60
-MAX_EVENT_ROWS = 40
 
 
 @dataclass(frozen=True)
@@ -44,518 +46,232 @@ class ReportFiles:
     plots: dict[str, Path]
 
 
-def _fmt(value: Any, digits: int = 4) -> str:
-    if value is None:
-        return "—"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        if value == 0:
-            return "0"
-        if abs(value) >= 1e5 or abs(value) < 10 ** -(digits - 1):
-            return f"{value:.{digits - 1}e}"
-        return f"{value:.{digits}g}"
-    return str(value).replace("|", "\\|").replace("\n", " ")
+@dataclass(frozen=True)
+class AnalysisStats:
+    """The ``analysis`` entry of ``metrics.json``: what the analysis read and its cost.
+
+    Attributes:
+        messages_read: Messages of the topics read.
+        read_s: Wall time of reading and decoding the bag.
+        metrics_s: Wall time of the metrics and the recording verdict.
+        plots_s: Wall time of the figures.
+    """
+
+    messages_read: int
+    read_s: float
+    metrics_s: float
+    plots_s: float
 
 
-def _deg(value: Any) -> float | None:
-    return math.degrees(value) if isinstance(value, int | float) else None
-
-
-def _table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
-    lines = ["| " + " | ".join(_fmt(h) for h in header) + " |", "|" + "---|" * len(header)]
-    lines.extend("| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows)
-    lines.append("")
-    return lines
-
-
-def _image(lines: list[str], plots: Mapping[str, str], key: str, caption: str) -> None:
-    if key in plots:
-        lines.extend([f"![{caption}]({plots[key]})", ""])
-
-
-def render_markdown(metrics: Mapping[str, Any], plots: Mapping[str, str]) -> str:
-    """Render ``report.md`` from the metrics dictionary.
+def render_markdown(
+    metrics: BagMetrics,
+    plots: Mapping[str, str],
+    recording: Completeness | None = None,
+) -> str:
+    """Render ``report.md``.
 
     Args:
-        metrics: The dictionary of `compute_metrics`.
+        metrics: The result of `compute_metrics`.
         plots: Figure name to its file name relative to the report.
+        recording: The recording verdict, shown first when given.
 
     Returns:
         Markdown text.
     """
-    bag = metrics["bag"]
-    title = "/".join(Path(bag["path"]).parts[-2:])
+    bag = metrics.bag
+    info = bag.info
+    title = "/".join(Path(info.path).parts[-2:])
     lines = [f"# Run analysis: {title}", ""]
-    if "recording" in metrics:
-        lines += render_completeness(metrics["recording"])
-    lines += _table(
+    if recording is not None:
+        lines += render_completeness(recording)
+    lines += table(
         ["bag", "storage", "duration [s]", "joint states", "rate [Hz]", "joints", "sim clock"],
         [
             [
-                bag["path"],
-                bag["storage"],
-                bag["duration_s"],
-                bag["joint_states_samples"],
-                bag["joint_states_rate_hz"],
-                ", ".join(bag["joint_names"]),
-                bag["has_clock"],
+                info.path,
+                info.storage,
+                info.duration_s,
+                bag.joint_states_samples,
+                bag.joint_states_rate_hz,
+                ", ".join(bag.joint_names),
+                bag.has_clock,
             ]
         ],
     )
-    skipped: Mapping[str, str] = metrics.get("skipped", {})
     lines += ["## Sections", ""]
-    lines += _table(
+    lines += table(
         ["section", "status"],
         [
-            [title, f"skipped: {skipped[key]}" if key in skipped else "computed"]
-            for key, title in SECTIONS
+            [s.title, f"skipped: {metrics.skipped[s]}" if s in metrics.skipped else "computed"]
+            for s in Section
         ],
     )
-    if bag.get("dropped_messages"):
+    if info.dropped_messages:
         lines += [
             "Messages that did not decode: "
-            + ", ".join(f"{t} {n}" for t, n in bag["dropped_messages"].items()),
+            + ", ".join(f"{t} {n}" for t, n in info.dropped_messages.items()),
             "",
         ]
     lines += [
         "Times are seconds from the first joint-state stamp; tracking error is `q_ref - q`.",
         "",
     ]
-
-    if "tracking" in metrics:
-        tr = metrics["tracking"]
-        lines += ["## Tracking (cf. Fig. 13 of the single-leg paper)", ""]
-        lines += _table(
-            [
-                "joint",
-                "RMS [deg]",
-                "max |e| [deg]",
-                "RMS [rad]",
-                "max |e| [rad]",
-                "final |e| [rad]",
-                "samples",
-            ],
-            [
-                [
-                    j,
-                    v["rms_error_deg"],
-                    v["max_abs_error_deg"],
-                    v["rms_error_rad"],
-                    v["max_abs_error_rad"],
-                    v["final_abs_error_rad"],
-                    v["samples"],
-                ]
-                for j, v in tr["joints"].items()
-            ],
-        )
-        _image(lines, plots, "joint_tracking", "joint angle against reference")
-        _image(lines, plots, "tracking_error", "tracking error, log scale")
-    if "segments" in metrics:
-        sg = metrics["segments"]
-        lines += [
-            "## Step segments",
-            "",
-            f"Source: `{sg['source']}`; settling rule: {sg['settling_rule']}.",
-            "",
-        ]
-        rows: list[list[Any]] = []
-        for seg in sg["segments"]:
-            for j, v in seg["joints"].items():
-                rows.append(
-                    [
-                        seg["index"],
-                        seg["label"],
-                        seg["start_s"],
-                        seg["duration_s"],
-                        j,
-                        _deg(v["target_rad"]),
-                        _deg(v["step_rad"]),
-                        v["end_error_rad"],
-                        v["settling_time_s"] if v["settled"] else "not settled",
-                        v["overshoot_pct"],
-                    ]
-                )
-        lines += _table(
-            [
-                "#",
-                "segment",
-                "start [s]",
-                "length [s]",
-                "joint",
-                "target [deg]",
-                "step [deg]",
-                "end error [rad]",
-                "settling [s]",
-                "overshoot [%]",
-            ],
-            rows[:MAX_SEGMENT_ROWS],
-        )
-        if len(rows) > MAX_SEGMENT_ROWS:
-            lines += [f"({len(rows) - MAX_SEGMENT_ROWS} more rows in metrics.json)", ""]
-    if "torque" in metrics:
-        tq = metrics["torque"]
-        lines += ["## Torque (cf. Fig. 15)", ""]
-        lines += _table(
-            [
-                "joint",
-                "peak [N·m]",
-                "RMS [N·m]",
-                "peak PD [N·m]",
-                "peak G [N·m]",
-                "RMS G [N·m]",
-                "saturation events",
-                "saturated [s]",
-            ],
-            [
-                [
-                    j,
-                    v["peak_torque_nm"],
-                    v["rms_torque_nm"],
-                    v["peak_pd_torque_nm"],
-                    v["peak_gravity_torque_nm"],
-                    v["rms_gravity_torque_nm"],
-                    v["saturation_events"],
-                    v["saturated_time_s"],
-                ]
-                for j, v in tq["joints"].items()
-            ],
-        )
-        lines += [
-            "Command status: " + ", ".join(f"{k} {n}" for k, n in tq["status_counts"].items()),
-            "",
-        ]
-        _image(lines, plots, "control_signals", "control signals: total, PD, gravity")
-    if "joint_limits" in metrics:
-        jl = metrics["joint_limits"]
-        lines += [
-            "## Joint limits",
-            "",
-            f"Near a limit: closer than {jl['margin_deg']:.3g} deg (hysteresis "
-            f"{math.degrees(jl['hysteresis_rad']):.3g} deg).",
-            "",
-        ]
-        lines += _table(
-            [
-                "joint",
-                "lower [deg]",
-                "upper [deg]",
-                "min margin [deg]",
-                "near-limit events",
-                "near-limit [s]",
-                "violation samples",
-            ],
-            [
-                [
-                    j,
-                    v["lower_deg"],
-                    v["upper_deg"],
-                    v["min_margin_deg"],
-                    v["proximity_events"],
-                    v["proximity_time_s"],
-                    v["violation_samples"],
-                ]
-                for j, v in jl["joints"].items()
-            ],
-        )
-    lt = metrics["loop_timing"]
-    lines += ["## Loop timing", ""]
-    rtf = lt.get("real_time_factor")
-    if rtf is not None:
-        lines += [
-            f"Stamp time / receive time (real-time factor): {_fmt(rtf)}"
-            + (
-                " — below 1, the receive periods show the simulation's pace." if rtf < 0.95 else "."
-            ),
-            "",
-        ]
-    rows = []
-    for key, label in (
-        ("joint_states_stamp_period", "joint_states period (stamps)"),
-        ("joint_states_receive_period", "joint_states period (receive)"),
-    ):
-        p = lt[key]
-        rows.append(
-            [
-                label,
-                p["mean_ms"],
-                p["std_ms"],
-                p["min_ms"],
-                p["max_ms"],
-                p["jitter_p99_ms"],
-                p["missed_periods"],
-            ]
-        )
-    lines += _table(
-        ["", "mean [ms]", "std [ms]", "min [ms]", "max [ms]", "jitter p99 [ms]", "missed periods"],
-        rows,
-    )
-    if lt.get("commands"):
-        lines += _table(
-            [
-                "commands",
-                "late (> period)",
-                "late fraction",
-                "unanswered states",
-                "latency p50 [ms]",
-                "p99 [ms]",
-                "max [ms]",
-                "method",
-            ],
-            [
-                [
-                    lt["commands"],
-                    lt["late_commands"],
-                    lt["late_command_fraction"],
-                    lt["unanswered_states"],
-                    lt["latency_p50_ms"],
-                    lt["latency_p99_ms"],
-                    lt["latency_max_ms"],
-                    lt["latency_method"],
-                ]
-            ],
-        )
-    _image(lines, plots, "loop_timing", "loop period and latency histograms")
-    if "gait" in metrics:
-        g = metrics["gait"]
-        lines += [
-            "## Gait",
-            "",
-            f"Cadence: {_fmt(g['cadence_steps_per_min'])} steps/min ({g['cadence_method']}).",
-            "",
-        ]
-        lines += _table(
-            [
-                "side",
-                "strides",
-                "stride [s]",
-                "stance [s]",
-                "swing [s]",
-                "stance/swing",
-                "stance [%]",
-            ],
-            [
-                [
-                    s,
-                    v["strides"],
-                    v["stride_time_mean_s"],
-                    v["stance_time_mean_s"],
-                    v["swing_time_mean_s"],
-                    v["stance_swing_ratio"],
-                    v["stance_pct"],
-                ]
-                for s, v in g["sides"].items()
-            ],
-        )
-        lines += _table(
-            ["asymmetry index [%]", *g["asymmetry_index_pct"].keys()],
-            [[g["asymmetry_formula"], *g["asymmetry_index_pct"].values()]],
-        )
-        _image(lines, plots, "gait_phase", "gait phase of both feet")
-    if "cables" in metrics:
-        cb = metrics["cables"]
-        lines += [
-            "## Cable tensions (cf. C-LREX Fig. 9)",
-            "",
-            f"Bounds {_fmt(cb['tension_min_n'])} .. {_fmt(cb['tension_max_n'])} N; "
-            f"samples out of bounds {cb['violation_samples']}, infeasible "
-            f"{cb['infeasible_samples']}; residual max "
-            f"{_fmt(cb['residual_norm_max_nm'])} N·m, RMS "
-            f"{_fmt(cb['residual_norm_rms_nm'])} N·m.",
-            "",
-        ]
-        lines += _table(
-            [
-                "cable",
-                "min [N]",
-                "max [N]",
-                "mean [N]",
-                "min margin [N]",
-                "below min",
-                "above max",
-                "violation events",
-            ],
-            [
-                [
-                    c,
-                    v["min_tension_n"],
-                    v["max_tension_n"],
-                    v["mean_tension_n"],
-                    v["min_margin_n"],
-                    v["below_min_samples"],
-                    v["above_max_samples"],
-                    v["violation_events"],
-                ]
-                for c, v in cb["cables"].items()
-            ],
-        )
-        _image(lines, plots, "cable_tensions", "cable tensions with bounds")
-    if "footplates" in metrics:
-        lines += ["## Footplates", ""]
-        lines += _table(
-            ["side", "samples", "peak total force [N]", "mean total force [N]"],
-            [
-                [s, v["samples"], v["peak_total_force_n"], v["mean_total_force_n"]]
-                for s, v in metrics["footplates"].items()
-            ],
-        )
-    if "faults" in metrics:
-        f = metrics["faults"]
-        lines += [
-            "## Supervisor faults",
-            "",
-            f"{f['fault_count']} fault period(s), {_fmt(f['fault_time_s'])} s in FAULT.",
-            "",
-        ]
-        if f["fault_periods"]:
-            lines += _table(
-                ["start [s]", "end [s]", "duration [s]", "reason", "still open"],
-                [
-                    [p["start_s"], p["end_s"], p["duration_s"], p["reason"], p["open"]]
-                    for p in f["fault_periods"][:MAX_EVENT_ROWS]
-                ],
-            )
-        lines += _table(["mode", "time [s]"], list(f["mode_time_s"].items()))
-    if "diagnostics" in metrics:
-        d = metrics["diagnostics"]
-        lines += [
-            "## Diagnostics",
-            "",
-            f"{d['samples']} status samples: WARN {d['warn_samples']}, ERROR "
-            f"{d['error_samples']}, STALE {d['stale_samples']}.",
-            "",
-        ]
-        lines += _table(
-            [
-                "name",
-                "max level",
-                "WARN",
-                "ERROR",
-                "first WARN [s]",
-                "first ERROR [s]",
-                "last message",
-            ],
-            [
-                [
-                    n,
-                    v["max_level"],
-                    v["warn_samples"],
-                    v["error_samples"],
-                    v["first_warn_s"],
-                    v["first_error_s"],
-                    v["last_message"],
-                ]
-                for n, v in d["by_name"].items()
-            ],
-        )
-        if d["events"]:
-            lines += _table(
-                ["time [s]", "name", "level", "message"],
-                [
-                    [e["t_s"], e["name"], e["level"], e["message"]]
-                    for e in d["events"][:MAX_EVENT_ROWS]
-                ],
-            )
+    if metrics.tracking is not None:
+        lines += render_tracking(metrics.tracking, plots)
+    if metrics.segments is not None:
+        lines += render_segments(metrics.segments)
+    if metrics.torque is not None:
+        lines += render_torque(metrics.torque, plots)
+    lines += render_joint_limits(metrics.joint_limits)
+    lines += render_loop_timing(metrics.loop_timing, plots)
+    if metrics.gait is not None:
+        lines += render_gait(metrics.gait, plots)
+    if metrics.cables is not None:
+        lines += render_cables(metrics.cables, plots)
+    if metrics.footplates is not None:
+        lines += render_footplates(metrics.footplates)
+    if metrics.faults is not None:
+        lines += render_faults(metrics.faults)
+    if metrics.diagnostics is not None:
+        lines += render_diagnostics(metrics.diagnostics)
     return "\n".join(lines).rstrip() + "\n"
 
 
-def _joint_line(values: Mapping[str, Any], key: str, scale: float = 1.0) -> str:
-    parts = []
-    for joint, v in values.items():
-        x = v.get(key)
-        parts.append(f"{joint} {x * scale:.4g}" if isinstance(x, int | float) else f"{joint} —")
-    return ", ".join(parts)
+def _joint_line(values: Mapping[str, float | None], scale: float = 1.0) -> str:
+    return ", ".join(
+        f"{joint} {x * scale:.4g}" if x is not None else f"{joint} —" for joint, x in values.items()
+    )
 
 
-def summary_text(metrics: Mapping[str, Any], report_md: Path | None = None) -> str:
+def summary_text(
+    metrics: BagMetrics,
+    report_md: Path | None = None,
+    recording: Completeness | None = None,
+) -> str:
     """A few lines for the terminal.
 
     Args:
-        metrics: The dictionary of `compute_metrics`.
+        metrics: The result of `compute_metrics`.
         report_md: Path of the written report, if any.
+        recording: The recording verdict, if judged.
 
     Returns:
         The summary, newline-terminated.
     """
-    bag = metrics["bag"]
-    rate = bag["joint_states_rate_hz"]
+    bag = metrics.bag
     out = [
-        f"Analysis of {bag['path']} ({bag['storage']}, {bag['duration_s']:.1f} s, "
-        f"{bag['joint_states_samples']} joint states at {_fmt(rate)} Hz)"
+        f"Analysis of {bag.info.path} ({bag.info.storage}, {bag.info.duration_s:.1f} s, "
+        f"{bag.joint_states_samples} joint states at {fmt(bag.joint_states_rate_hz)} Hz)"
     ]
-    if "recording" in metrics:
-        rec = metrics["recording"]
-        verdict = "complete" if rec["complete"] else f"INCOMPLETE ({len(rec['problems'])} problems)"
+    if recording is not None:
+        verdict = (
+            "complete" if recording.complete else f"INCOMPLETE ({len(recording.problems)} problems)"
+        )
         out.append(f"  recording: {verdict}")
-    if "tracking" in metrics:
-        joints = metrics["tracking"]["joints"]
-        out.append(f"  tracking RMS [deg]: {_joint_line(joints, 'rms_error_deg')}")
-        out.append(f"  max |error| [deg]: {_joint_line(joints, 'max_abs_error_deg')}")
-    if "segments" in metrics:
-        sg = metrics["segments"]
-        unsettled = sum(
-            1
-            for s in sg["segments"]
-            for v in s["joints"].values()
-            if v["is_step"] and not v["settled"]
+    if metrics.tracking is not None:
+        joints = metrics.tracking.joints
+        rms_deg = {j: v.rms_error_deg for j, v in joints.items()}
+        max_deg = {j: v.max_abs_error_deg for j, v in joints.items()}
+        out.append(f"  tracking RMS [deg]: {_joint_line(rms_deg)}")
+        out.append(f"  max |error| [deg]: {_joint_line(max_deg)}")
+    if metrics.segments is not None:
+        sg = metrics.segments
+        out.append(
+            f"  step segments: {sg.count} ({sg.source.value}), unsettled steps {sg.unsettled_steps}"
         )
-        out.append(f"  step segments: {sg['count']} ({sg['source']}), unsettled steps {unsettled}")
-    if "torque" in metrics:
-        tq = metrics["torque"]
-        out.append(f"  peak torque [N·m]: {_joint_line(tq['joints'], 'peak_torque_nm')}")
-        out.append(f"  saturation events: {tq['saturation_events_total']}")
-    lt = metrics["loop_timing"]
-    sp = lt["joint_states_stamp_period"]
+    if metrics.torque is not None:
+        tq = metrics.torque
+        peak = {j: v.peak_torque_nm for j, v in tq.joints.items()}
+        out.append(f"  peak torque [N·m]: {_joint_line(peak)}")
+        out.append(f"  saturation events: {tq.saturation.total}")
+    lt = metrics.loop_timing
+    sp = lt.joint_states_stamp_period
     out.append(
-        f"  joint_states period: mean {_fmt(sp['mean_ms'])} ms, jitter p99 "
-        f"{_fmt(sp['jitter_p99_ms'])} ms, missed {sp['missed_periods']}"
+        f"  joint_states period: mean {fmt(sp.mean_ms)} ms, jitter p99 "
+        f"{fmt(sp.jitter_p99_ms)} ms, missed {sp.missed_periods}"
     )
-    if lt.get("commands"):
+    ct = lt.command_timing
+    if ct is not None and ct.commands:
         out.append(
-            f"  commands: late {lt['late_commands']}, latency p50 {_fmt(lt['latency_p50_ms'])} ms "
-            f"p99 {_fmt(lt['latency_p99_ms'])} ms ({lt['latency_method']})"
+            f"  commands: late {ct.late_commands}, latency p50 {fmt(ct.latency_p50_ms)} ms "
+            f"p99 {fmt(ct.latency_p99_ms)} ms ({ct.latency_method})"
         )
-    if "joint_limits" in metrics:
-        jl = metrics["joint_limits"]["joints"]
-        near = sum(v["proximity_events"] for v in jl.values())
-        viol = sum(v["violation_samples"] for v in jl.values())
-        out.append(f"  joint limits: {near} near-limit events, {viol} samples beyond a limit")
-    if "gait" in metrics:
-        g = metrics["gait"]
-        asym = g["asymmetry_index_pct"].get("stance_time")
+    jl = metrics.joint_limits
+    out.append(
+        f"  joint limits: {jl.proximity_events} near-limit events, "
+        f"{jl.violation_samples} samples beyond a limit"
+    )
+    if metrics.gait is not None:
+        g = metrics.gait
+        asym = g.asymmetry_index_pct.get("stance_time")
         out.append(
-            f"  gait: cadence {_fmt(g['cadence_steps_per_min'])} steps/min, stance asymmetry "
-            f"{_fmt(asym)} %"
+            f"  gait: cadence {fmt(g.cadence_steps_per_min)} steps/min, stance asymmetry "
+            f"{fmt(asym)} %"
         )
-    if "cables" in metrics:
-        cb = metrics["cables"]
+    if metrics.cables is not None:
+        cb = metrics.cables
         out.append(
-            f"  cables: {cb['violation_samples']} samples out of bounds, "
-            f"{cb['infeasible_samples']} infeasible, "
-            f"residual max {_fmt(cb['residual_norm_max_nm'])} N·m"
+            f"  cables: {cb.violation_samples} samples out of bounds, "
+            f"{cb.infeasible_samples} infeasible, "
+            f"residual max {fmt(cb.residual_norm_max_nm)} N·m"
         )
-    if "faults" in metrics:
-        f = metrics["faults"]
-        out.append(f"  faults: {f['fault_count']} ({_fmt(f['fault_time_s'])} s)")
-    if "diagnostics" in metrics:
-        d = metrics["diagnostics"]
-        out.append(f"  diagnostics: WARN {d['warn_samples']}, ERROR {d['error_samples']}")
-    for key, reason in metrics.get("skipped", {}).items():
-        out.append(f"  skipped {key}: {reason}")
+    if metrics.faults is not None:
+        f = metrics.faults
+        out.append(f"  faults: {f.fault_count} ({fmt(f.fault_time_s)} s)")
+    if metrics.diagnostics is not None:
+        d = metrics.diagnostics
+        out.append(f"  diagnostics: WARN {d.warn_samples}, ERROR {d.error_samples}")
+    for section in Section:
+        if section in metrics.skipped:
+            out.append(f"  skipped {section.key}: {metrics.skipped[section]}")
     if report_md is not None:
         out.append(f"  report: {report_md}")
     return "\n".join(out) + "\n"
 
 
+def metrics_tree(
+    metrics: BagMetrics,
+    plots: Mapping[str, Path],
+    recording: Completeness | None = None,
+    stats: AnalysisStats | None = None,
+) -> dict[str, Any]:
+    """The ``metrics.json`` tree: the sections, then recording, analysis and plots.
+
+    Args:
+        metrics: The result of `compute_metrics`.
+        plots: Figure name to PNG path.
+        recording: The recording verdict, if judged.
+        stats: What the analysis read and how long it took, if measured.
+
+    Returns:
+        Plain JSON data.
+    """
+    tree = metrics.to_dict()
+    if recording is not None:
+        tree["recording"] = recording.as_dict()
+    if stats is not None:
+        tree["analysis"] = asdict(stats)
+    tree["plots"] = {k: p.name for k, p in plots.items()}
+    out: dict[str, Any] = to_json(tree)
+    return out
+
+
 def write_report(
-    metrics: Mapping[str, Any], outdir: Path, plots: Mapping[str, Path] | None = None
+    metrics: BagMetrics,
+    outdir: Path,
+    plots: Mapping[str, Path] | None = None,
+    *,
+    recording: Completeness | None = None,
+    stats: AnalysisStats | None = None,
 ) -> ReportFiles:
     """Write ``metrics.json`` and ``report.md`` into `outdir` (created if needed).
 
     Args:
-        metrics: The dictionary of `compute_metrics`.
+        metrics: The result of `compute_metrics`.
         outdir: Report directory; the figures are expected in it already.
         plots: Figure name to PNG path, as `write_plots` returned.
+        recording: The recording verdict, if judged.
+        stats: What the analysis read and how long it took, if measured.
 
     Returns:
         The files written.
@@ -567,11 +283,11 @@ def write_report(
     try:
         outdir.mkdir(parents=True, exist_ok=True)
         metrics_json = outdir / "metrics.json"
-        tree = to_json({**metrics, "plots": {k: p.name for k, p in plots.items()}})
+        tree = metrics_tree(metrics, plots, recording, stats)
         metrics_json.write_text(json.dumps(tree, indent=2, allow_nan=False) + "\n", "utf-8")
         report_md = outdir / "report.md"
         rel = {k: p.name for k, p in plots.items()}
-        report_md.write_text(render_markdown(tree, rel), encoding="utf-8")
+        report_md.write_text(render_markdown(metrics, rel, recording), encoding="utf-8")
     except OSError as exc:
         msg = f"cannot write the report to {outdir}: {exc.strerror or exc}"
         raise AnalysisError(msg) from None
