@@ -1,0 +1,1 @@
+"""Control laws shared by the controller and the drivers (ROS-free)."""
