@@ -3,9 +3,9 @@
 The tensions come from the hybrid quadratic programme of Prasad, El-Rich, Awad, Agrawal
 and Khalaf 2023 (C-LREX): bounded between a taut minimum (7 N) and a maximum (100 N),
 torque error first, effort second, so a solution exists even when the torque cannot be
-met (``feasible`` false, a residual ``|B^T F - tau|`` above zero). Their Figure 9 shows
-the tensions. A tension violates its bounds when it is more than ``tension_tol_n``
-outside them; NaN tensions are left out.
+met (``feasible`` false, a residual ``|B^T F - tau|`` above zero; tau = B^T F is their
+Eq. 5). report.md sets the tensions beside their Fig. 9. A tension violates its bounds
+when it is more than ``tension_tol_n`` outside them; NaN tensions are left out.
 """
 
 from __future__ import annotations

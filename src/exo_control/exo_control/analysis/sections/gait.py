@@ -3,8 +3,8 @@
 Phases are those of ``exo_msgs/GaitPhase`` (loading, mid stance, terminal stance, swing:
 the phases of Perry and Burnfield, *Gait Analysis*, 2010). A heel strike is a change
 from swing to a stance phase, a toe off the reverse; a stride runs from one heel strike
-to the next with exactly one toe off in between (the first is used). The first and the
-last spell of a phase are cut by the recording and left out of the phase durations.
+to the next with a toe off in between (the first one, if several). The first and the
+last spell of the recording are cut by it and left out of the phase durations.
 The asymmetry index is the symmetry index of Robinson, Herzog and Nigg 1987,
 ``100 * |L - R| / (0.5 * (L + R))`` in percent (0 is symmetric).
 """
@@ -101,7 +101,7 @@ def strides_from_events(strikes: Sequence[float], toe_offs: Sequence[float]) -> 
         toe_offs: Sorted toe-off times.
 
     Returns:
-        Strides with exactly one toe off between successive heel strikes (the first).
+        Strides with a toe off between successive heel strikes (the first, if several).
     """
     offs = np.asarray(toe_offs, dtype=np.float64)
     out: list[Stride] = []

@@ -1,10 +1,11 @@
 """Torque section: peak and RMS of the commanded torques, saturation and command status.
 
-The command is the impedance law of Sarajchi and Sirlantzis 2023 (Eq. 23), a PD term
-plus gravity compensation G(q); their Figure 15 shows the three signals. Peaks are of
-``|tau|``; NaN samples are left out of every figure. Saturation is counted in runs of
-saturated samples per joint, and the time saturated as samples times the median command
-period. A command is nominal when its status is ``ACTIVE`` (full PD plus gravity).
+The command is the impedance law of Sarajchi and Sirlantzis 2023 (Eq. 23): a PD term
+plus gravity compensation G(q), each recorded apart; report.md sets them beside the
+paper's Fig. 15. Peaks are of ``|tau|``; NaN samples are left out of every figure.
+Saturation is counted in runs of saturated samples per joint, and the time saturated as
+samples times the median command period. A command is nominal when its status is
+``ACTIVE`` (``OK`` in older bags: full PD plus gravity).
 """
 
 from __future__ import annotations
