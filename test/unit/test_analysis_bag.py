@@ -18,7 +18,7 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys.store import Typestore
 
-from exo_control.analysis import bag_reader
+from exo_control.analysis import bag_reader, bag_topics, mcap_chunks
 from exo_control.analysis.bag_reader import exo_typestore, read_topics
 from exo_control.analyze import main
 from exo_control.errors import AnalysisError
@@ -551,19 +551,19 @@ def test_bag_definitions_used_when_msg_files_missing(tmp_path: Path, store: Type
 def test_general_reader_when_chunk_path_fails(
     tmp_path: Path, store: Typestore, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A chunk the fast path cannot parse sends the whole bag through rosbags' iterator."""
+    """A chunk the fast path cannot parse sends the whole bag through the record scan."""
     bag = tmp_path / "fallback"
     write_bag(bag, StoragePlugin.MCAP, store, optional=False)
     topics = {"/exo/joint_states": "sensor_msgs/msg/JointState"}
     fast = read_topics(bag, topics, store=store).tables["/exo/joint_states"]
-    real = bag_reader._mcap_chunk_messages
+    real = bag_topics.chunk_messages
 
     def failing(*args: Any, **kwargs: Any) -> Any:
         gen = real(*args, **kwargs)
         yield next(gen)  # some rows already handed over, then a bad chunk
-        raise bag_reader._FastPathError
+        raise mcap_chunks.ChunkError("bad chunk")
 
-    monkeypatch.setattr(bag_reader, "_mcap_chunk_messages", failing)
+    monkeypatch.setattr(bag_topics, "chunk_messages", failing)
     slow = read_topics(bag, topics, store=store).tables["/exo/joint_states"]
     assert slow.count == fast.count == N_STATES
     np.testing.assert_array_equal(slow.receive_ns, fast.receive_ns)
