@@ -5,12 +5,15 @@ killed recorder left on disk and writes a complete bag beside it, `<BAG>_recover
 with the same topics, types, message definitions, offered QoS, raw CDR bytes and
 receive timestamps, plus a `recording_summary.yaml` marked `complete: false`.
 
-* MCAP: the file is scanned record by record from the header: schema, channel and
-  message records at the top level or inside complete chunks (decompressed and checked
-  against their declared sizes). The scan stops at the data-end record or footer of a
-  file that was closed, or at the first record that runs past the end of the file or
-  does not parse (the torn tail of a killed write); everything before it is kept. The
-  type hash of each channel is recomputed from its embedded message definition.
+* MCAP: the file is read record by record from the header with the `mcap` library's
+  `StreamReader` (CRCs checked): schema, channel and message records at the top level or
+  inside complete chunks (decompressed and checked against their declared size and CRC
+  by `exo_control.analysis.mcap_chunks.chunk_data`). The scan stops at the data-end
+  record or footer of a file that was closed, or at the first record that runs past the
+  end of the file or does not parse (the torn tail of a killed write, or pages of zeros
+  allocated but never written); everything before it is kept. A chunk counts whole or
+  not at all. The type hash of each channel is recomputed from its embedded message
+  definition.
 * sqlite3: the committed rows of the `topics`, `message_definitions` and `messages`
   tables (sqlite rolls an interrupted transaction back when it opens the file).
 
@@ -20,25 +23,29 @@ receive timestamps, plus a `recording_summary.yaml` marked `complete: false`.
 from __future__ import annotations
 
 import argparse
+import io
 import shutil
 import sqlite3
 import struct
 import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from io import BytesIO
 from pathlib import Path
-from typing import BinaryIO, Final, NamedTuple
+from typing import IO, BinaryIO, Final, NamedTuple, cast
 
 import yaml
+from mcap.exceptions import InvalidMagic, McapError
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Schema
+from mcap.records import McapRecord as _Record
+from mcap.stream_reader import StreamReader
 from rosbags.interfaces import Connection, Qos
-from rosbags.rosbag2 import ReaderError, Writer
+from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.rosbag2.metadata import parse_qos
-from rosbags.rosbag2.storage_mcap import decompress
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from exo_control.analysis.mcap_chunks import ChunkError, chunk_data
 from exo_control.recording import (
     COMPLETE_KEY,
     METADATA_FILE,
@@ -52,20 +59,6 @@ from exo_control.recording import (
 MCAP_MAGIC: Final = b"\x89MCAP0\r\n"
 #: Suffix of the directory `recover_bag` writes beside the damaged bag.
 RECOVERED_SUFFIX: Final = "_recovered"
-
-_OP_HEADER: Final = 0x01
-_OP_FOOTER: Final = 0x02
-_OP_SCHEMA: Final = 0x03
-_OP_CHANNEL: Final = 0x04
-_OP_MESSAGE: Final = 0x05
-_OP_CHUNK: Final = 0x06
-_OP_DATA_END: Final = 0x0F
-_RECORD_HEAD: Final = struct.Struct("<BQ")
-_U16: Final = struct.Struct("<H")
-_U32: Final = struct.Struct("<I")
-_U64: Final = struct.Struct("<Q")
-_MESSAGE_HEAD: Final = struct.Struct("<HIQQ")
-_CHUNK_HEAD: Final = struct.Struct("<QQQI")
 
 
 class McapSchema(NamedTuple):
@@ -101,7 +94,40 @@ McapRecord = McapSchema | McapChannel | McapMessage
 
 
 class _TornError(Exception):
-    """A record runs past the end of its buffer or does not parse."""
+    """A read that runs past the end of its buffer: the record there is torn."""
+
+
+#: What a torn or corrupt record makes the mcap library (or the chunk check) raise.
+_TORN: Final = (_TornError, McapError, ChunkError, struct.error, ValueError)
+
+
+class _WholeReads(io.BufferedIOBase):
+    """A binary file whose reads return all the bytes asked for, or raise `_TornError`.
+
+    `StreamReader` takes a short read at the end of a file as the record's data; here a
+    record that runs past the end is torn instead.
+    """
+
+    def __init__(self, raw: BinaryIO) -> None:
+        super().__init__()
+        self._raw = raw
+
+    def readable(self) -> bool:
+        return True
+
+    def read(self, size: int | None = -1, /) -> bytes:
+        data = self._raw.read(-1 if size is None else size)
+        if size is not None and size >= 0 and len(data) < size:
+            raise _TornError(f"{size} bytes needed, {len(data)} left")
+        return data
+
+    def tell(self) -> int:
+        return self._raw.tell()
+
+    @classmethod
+    def of(cls, raw: BinaryIO) -> IO[bytes]:
+        """Wrap `raw` for `StreamReader` (which needs nothing of it but `read`)."""
+        return cast("IO[bytes]", cls(raw))
 
 
 @dataclass
@@ -142,139 +168,94 @@ class McapScan:
             bio.seek(0, 2)
             self.size_bytes = bio.tell()
             bio.seek(0)
-            self._read_header(bio)
+            stream = StreamReader(_WholeReads.of(bio), emit_chunks=True, validate_crcs=True).records
+            self._read_header(stream)
             self.valid_end = bio.tell()
-            yield from self._scan_top_level(bio)
+            yield from self._scan_top_level(stream, bio)
 
-    def _read_header(self, bio: BinaryIO) -> None:
-        if bio.read(8) != MCAP_MAGIC:
-            raise RecorderError(f"{self.path} is not an MCAP file (bad magic)")
+    def _read_header(self, stream: Iterator[_Record]) -> None:
         try:
-            op, body = _read_record(bio, self.size_bytes)
-            if op != _OP_HEADER:
-                raise _TornError
-            profile, _ = _string(body, 0)
-        except _TornError:
-            raise RecorderError(f"{self.path}: MCAP header record missing or torn") from None
-        if profile != "ros2":
-            raise RecorderError(f"{self.path}: MCAP profile {profile!r} is not ros2")
+            header = next(stream, None)
+        except InvalidMagic:
+            raise RecorderError(f"{self.path} is not an MCAP file (bad magic)") from None
+        except _TORN:
+            header = None
+        if self.size_bytes < len(MCAP_MAGIC):
+            raise RecorderError(f"{self.path} is not an MCAP file (bad magic)")
+        if not isinstance(header, Header):
+            raise RecorderError(f"{self.path}: MCAP header record missing or torn")
+        if header.profile != "ros2":
+            raise RecorderError(f"{self.path}: MCAP profile {header.profile!r} is not ros2")
 
-    def _scan_top_level(self, bio: BinaryIO) -> Iterator[McapRecord]:
+    def _scan_top_level(self, stream: Iterator[_Record], bio: BinaryIO) -> Iterator[McapRecord]:
         while True:
             start = bio.tell()
             if start == self.size_bytes:
                 self.stop_reason = "end of file without footer"
                 return
             try:
-                op, body = _read_record(bio, self.size_bytes)
-                if op in (_OP_DATA_END, _OP_FOOTER):
+                record = next(stream, None)
+                if record is None or isinstance(record, DataEnd | Footer):
                     self.closed = True
                     self.valid_end = bio.tell()
-                    self.stop_reason = "data end" if op == _OP_DATA_END else "footer"
+                    self.stop_reason = "data end" if isinstance(record, DataEnd) else "footer"
                     return
-                if op == _OP_CHUNK:
-                    inner = list(self._chunk_records(body))
+                if isinstance(record, Chunk):
+                    inner = self._chunk_records(record)
                 else:
-                    record = self._parse(op, body)
-                    inner = [record] if record is not None else []
-            except _TornError as exc:
+                    parsed = self._parse(record)
+                    inner = [parsed] if parsed is not None else []
+            except _TORN as exc:
                 self.stop_reason = f"torn record at offset {start}" + (
                     f" ({exc})" if str(exc) else ""
                 )
                 return
-            if op == _OP_CHUNK:
+            if isinstance(record, Chunk):
                 self.chunks += 1
             self.valid_end = bio.tell()
             yield from inner
 
-    def _chunk_records(self, body: bytes) -> Iterator[McapRecord]:
-        if len(body) < _CHUNK_HEAD.size:
-            raise _TornError("short chunk")
-        _, _, uncompressed_size, crc = _CHUNK_HEAD.unpack_from(body, 0)
-        compression, pos = _string(body, _CHUNK_HEAD.size)
-        if pos + 8 > len(body):
-            raise _TornError("short chunk")
-        (compressed_size,) = _U64.unpack_from(body, pos)
-        pos += 8
-        if pos + compressed_size > len(body):
-            raise _TornError("chunk data past its record")
-        try:
-            raw = decompress(body[pos : pos + compressed_size], compression, uncompressed_size, crc)
-        except (ReaderError, ValueError, RuntimeError, OSError) as exc:
-            raise _TornError(f"chunk does not decompress: {exc}") from None
-        sub = BytesIO(raw)
+    def _chunk_records(self, chunk: Chunk) -> list[McapRecord]:
+        """The records of a whole chunk (none yielded unless all of them parse)."""
+        data = chunk_data(chunk)
+        sub = io.BytesIO(data)
         records: list[McapRecord] = []
-        while sub.tell() < len(raw):
-            op, rec = _read_record(sub, len(raw))
-            parsed = self._parse(op, rec)
-            if parsed is not None:
-                records.append(parsed)
-        return iter(records)
-
-    def _parse(self, op: int, body: bytes) -> McapRecord | None:
+        end = 0
         try:
-            if op == _OP_MESSAGE:
-                channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(body, 0)
-                return McapMessage(
-                    channel_id, sequence, log_time, publish_time, body[_MESSAGE_HEAD.size :]
-                )
-            if op == _OP_SCHEMA:
-                (schema_id,) = _U16.unpack_from(body, 0)
-                name, pos = _string(body, 2)
-                encoding, pos = _string(body, pos)
-                data, _ = _string(body, pos)
-                schema = McapSchema(schema_id, name, encoding, data)
-                self.schemas.setdefault(schema_id, schema)
-                return schema
-            if op == _OP_CHANNEL:
-                channel_id, schema_id = struct.unpack_from("<HH", body, 0)
-                topic, pos = _string(body, 4)
-                encoding, pos = _string(body, pos)
-                metadata = _string_map(body, pos)
-                channel = McapChannel(channel_id, schema_id, topic, encoding, metadata)
-                self.channels.setdefault(channel_id, channel)
-                return channel
-        except (struct.error, UnicodeDecodeError) as exc:
-            raise _TornError(f"record 0x{op:02x} does not parse: {exc}") from None
-        if op == 0x00:
-            raise _TornError("opcode 0 (zero-filled tail)")
+            for record in StreamReader(_WholeReads.of(sub), skip_magic=True).records:
+                parsed = self._parse(record)
+                if parsed is not None:
+                    records.append(parsed)
+                end = sub.tell()
+        except _TornError:
+            if end != len(data):  # not at a record boundary: a record past the chunk end
+                raise
+        return records
+
+    def _parse(self, record: _Record) -> McapRecord | None:
+        if isinstance(record, Message):
+            return McapMessage(
+                record.channel_id,
+                record.sequence,
+                record.log_time,
+                record.publish_time,
+                record.data,
+            )
+        if isinstance(record, Schema):
+            schema = McapSchema(record.id, record.name, record.encoding, record.data.decode())
+            self.schemas.setdefault(schema.id, schema)
+            return schema
+        if isinstance(record, Channel):
+            channel = McapChannel(
+                record.id,
+                record.schema_id,
+                record.topic,
+                record.message_encoding,
+                dict(record.metadata),
+            )
+            self.channels.setdefault(channel.id, channel)
+            return channel
         return None
-
-
-def _read_record(bio: BinaryIO, end: int) -> tuple[int, bytes]:
-    start = bio.tell()
-    head = bio.read(_RECORD_HEAD.size)
-    if len(head) < _RECORD_HEAD.size:
-        raise _TornError("record header past the end")
-    op, length = _RECORD_HEAD.unpack(head)
-    if start + _RECORD_HEAD.size + length > end:
-        raise _TornError(f"record 0x{op:02x} of {length} bytes past the end")
-    body = bio.read(length)
-    if len(body) != length:
-        raise _TornError("short read")
-    return op, body
-
-
-def _string(buf: bytes, pos: int) -> tuple[str, int]:
-    (length,) = _U32.unpack_from(buf, pos)
-    pos += 4
-    if pos + length > len(buf):
-        raise struct.error("string past the end of its record")
-    return buf[pos : pos + length].decode(), pos + length
-
-
-def _string_map(buf: bytes, pos: int) -> dict[str, str]:
-    (length,) = _U32.unpack_from(buf, pos)
-    pos += 4
-    end = pos + length
-    if end > len(buf):
-        raise struct.error("map past the end of its record")
-    out: dict[str, str] = {}
-    while pos < end:
-        key, pos = _string(buf, pos)
-        value, pos = _string(buf, pos)
-        out[key] = value
-    return out
 
 
 def type_hash(msgtype: str, msgdef: str, fallback: Typestore | None = None) -> str:
