@@ -11,7 +11,8 @@ the schema and channel records) in memory and writes the summary, footer and
 `metadata.yaml` only on close, so a SIGKILL would lose everything since the last chunk
 and leave no readable bag. `BagSet.flush` (every `flush_period_s` of receive time)
 closes the pending chunk, hands the file's buffer to the kernel (an MCAP file) or
-commits (sqlite3), and rewrites a snapshot `metadata.yaml` marked incomplete
+commits (sqlite3) through `flush_storage` (rosbags' writer has no public flush: the one
+use of its storage classes), and rewrites a snapshot `metadata.yaml` marked incomplete
 (`custom_data: {exo_recorder.complete: 'false'}`). A killed recording thus loses at most
 one flush period, and `exo_control.bag_recover.recover_bag` rewrites what reached the
 disk as a complete bag.
@@ -534,8 +535,19 @@ def metadata_snapshot(writer: Writer, *, complete: bool) -> dict[str, Any]:
 def flush_storage(writer: Writer) -> None:
     """Push what `writer` holds in memory to the operating system.
 
-    MCAP: close the pending chunk (when it holds a message) and flush the file object;
-    sqlite3: commit. After this a SIGKILL loses nothing written before.
+    After this a SIGKILL loses nothing written before. rosbags' `Writer` has no public
+    flush (0.11.9, pinned in ros_ws/constraints.txt), so this is the one place that uses
+    its storage classes directly; the kill-and-recover tests of test/unit/test_recording.py
+    hold it to its promise:
+
+    * MCAP (`McapWriter`): `close_chunk()` writes the pending chunk when it holds a
+      message (schema and channel records wait in it for the first one), then `bio.flush()`
+      hands the file object's buffer to the kernel.
+    * sqlite3 (`Sqlite3Writer`): `conn.commit()`.
+
+    Raises:
+        RecorderError: the storage is of neither class (another rosbags version, or a
+            closed writer): such a bag would not be kill-safe.
     """
     storage = writer.storage
     if isinstance(storage, McapWriter):
@@ -544,6 +556,8 @@ def flush_storage(writer: Writer) -> None:
         storage.bio.flush()
     elif isinstance(storage, Sqlite3Writer):
         storage.conn.commit()
+    else:
+        raise RecorderError(f"cannot flush a rosbags storage of type {type(storage).__name__}")
 
 
 def _write_metadata(path: Path, metadata: Mapping[str, Any]) -> None:
@@ -619,7 +633,12 @@ class BagSet:
         self._index += 1
         for topic, stats in self.stats.items():
             self._add_connection(topic, stats.msgtype)
-        flush_storage(writer)  # the MCAP header reaches the disk at once
+        try:
+            flush_storage(writer)  # the MCAP header reaches the disk at once
+        except RecorderError:
+            self._writer = None
+            writer.abort()
+            raise
         _write_metadata(path, metadata_snapshot(writer, complete=False))
         return path
 
