@@ -7,7 +7,9 @@ Invariants:
   `AnalysisError`.
 * `store_for_connection` decodes a connection with the definition it was recorded with:
   the given store when it knows the type with the recorded RIHS01 hash (or the bag
-  recorded none), otherwise a store built from the definition stored in the bag.
+  recorded none, or the hash cannot be computed), otherwise a store built from the
+  definition stored in the bag (the given store again when the bag stores none and the
+  type is known; an error when it is not).
 """
 
 from __future__ import annotations
