@@ -107,6 +107,9 @@ def write_bag(path: Path, storage: StoragePlugin, store: Typestore, minutes: flo
         effort_gravity=np.zeros(3),
         saturated=np.zeros(3, dtype=bool),
         status=0,
+        **{f: np.zeros(3) for f in ("position", "velocity", "stiffness", "damping")},
+        effort_feedforward=np.zeros(3),
+        effort_limit=np.zeros(3),
     )
     stamp = {"header.stamp.sec": sec, "header.stamp.nanosec": nsec}
     effort = sig["pd"] + GRAVITY_NM

@@ -24,12 +24,15 @@ def read_loop(bag: Path) -> dict[str, dict[int, Any]]:
     from exo_control.typestore import exo_typestore
 
     store = exo_typestore()
-    out: dict[str, dict[int, Any]] = {"state": {}, "ref": {}, "ref_all": {}, "cmd": {}, "sup": {}}
+    out: dict[str, dict[int, Any]] = {
+        "state": {}, "applied": {}, "ref": {}, "ref_all": {}, "cmd": {}, "sup": {}
+    }  # fmt: skip
     with Reader(bag) as reader:
         for conn, _, raw in reader.messages():
             msg = store.deserialize_cdr(raw, conn.msgtype)
             if conn.topic == "/exo/joint_states":
                 out["state"][_ns(msg.header.stamp)] = np.array(msg.position)
+                out["applied"][_ns(msg.header.stamp)] = np.array(msg.effort)
             elif conn.topic == "/exo/joint_reference":
                 out["ref_all"][_ns(msg.header.stamp)] = np.array(msg.position)
                 if len(msg.position):
@@ -118,3 +121,18 @@ def test_loop_is_lockstep(paper_run: dict[str, Any]) -> None:
     assert set(data["cmd"]) == set(data["state"])
     assert set(data["ref_all"]) == set(data["state"])
     assert paper_run["problems"] == []
+
+
+def test_driver_applies_the_controllers_torque_bit_for_bit(paper_run: dict[str, Any]) -> None:
+    """The driver closes the joint-level law on the state the command was computed from:
+    the torque it applies (the next state's effort) is the controller's, to the bit."""
+    data = paper_run["data"]
+    period = 1_000_000
+    compared = 0
+    for stamp, (torque, _status) in data["cmd"].items():
+        applied = data["applied"].get(stamp + period)
+        if applied is None:
+            continue  # the last command: its period ended the run
+        np.testing.assert_array_equal(applied, torque, err_msg=str(stamp))
+        compared += 1
+    assert compared >= len(data["cmd"]) - 1

@@ -184,6 +184,21 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
         (["hip", "knee", "toe"], [0.0, 0.0, 0.0], "toe"),
         (names, [1.0, 2.0], "2 efforts"),
     ]
+    zeros = [0.0, 0.0, 0.0]
+    joint_level = {
+        "position": zeros,
+        "velocity": zeros,
+        "stiffness": [80.0, 80.0, 50.0],
+        "damping": [12.0, 12.0, 2.0],
+        "effort_feedforward": zeros,
+        "effort_limit": [60.0, 60.0, 30.0],
+    }
+    bad_joint_level = [
+        ({**joint_level, "stiffness": [80.0, math.nan, 50.0]}, "stiffness[1] is nan"),
+        ({**joint_level, "damping": [12.0, 12.0]}, "2 dampings"),
+        ({**joint_level, "stiffness": [-1.0, 80.0, 50.0]}, "negative"),
+        ({**joint_level, "effort_limit": []}, "0 effort_limits"),
+    ]
     from diagnostic_msgs.msg import DiagnosticArray
 
     diags: list[Any] = []
@@ -198,6 +213,15 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
 
     for joint_names, effort, reason in bad:
         pub.publish(JointTorqueCommand(state_stamp=stamp, name=joint_names, effort=effort))
+        wait_until(
+            lambda r=reason: r in last_rejection(),
+            10.0,
+            f"the rejection '{reason}'",
+            probe.spin,
+            group.check_alive,
+        )
+    for fields, reason in bad_joint_level:
+        pub.publish(JointTorqueCommand(state_stamp=stamp, name=names, effort=zeros, **fields))
         wait_until(
             lambda r=reason: r in last_rejection(),
             10.0,

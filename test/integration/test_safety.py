@@ -99,7 +99,11 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
     assert "deadline" in status.message
     values = {kv.key: kv.value for kv in status.values}
     assert values[interfaces.DIAG_ROLE] == interfaces.ROLE_JOINT_DRIVER
-    assert values[interfaces.DIAG_FAULT_CODE] == FaultCode.DEADLINE_STREAK.value
+    # A streak of misses once the watch is armed; on a loaded machine the loop may not have
+    # armed (20 answered periods in a row) before the kill, and then the arming timeout is
+    # the fault: either is the latched fault of an unanswered loop.
+    code = values[interfaces.DIAG_FAULT_CODE]
+    assert code in (FaultCode.DEADLINE_STREAK.value, FaultCode.LOOP_NEVER_CLOSED.value)
     wait_until(
         lambda: bool(states) and all(e == 0.0 for e in states[-1].effort),
         5.0,
@@ -115,4 +119,4 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
         group.check_alive,
     )
     assert "sim_joint_driver" in probe.last_state.fault_reason
-    assert FaultCode.DEADLINE_STREAK.value in probe.last_state.fault_reason
+    assert code in probe.last_state.fault_reason

@@ -40,6 +40,12 @@ STATE_LATENCY_NS = 200_000
 COMMAND_LATENCY_NS = 500_000
 
 
+#: The joint-level fields of JointTorqueCommand (exo_msgs README).
+JOINT_LEVEL_FIELDS = (
+    "position", "velocity", "stiffness", "damping", "effort_feedforward", "effort_limit"
+)  # fmt: skip
+
+
 @pytest.fixture(autouse=True)
 def _source_msgs(monkeypatch: pytest.MonkeyPatch) -> None:
     """Use the exo_msgs of this source tree, not a possibly older installed share."""
@@ -151,6 +157,8 @@ def write_bag(
             effort_gravity=GRAVITY_NM.copy(),
             saturated=sat,
             status=0 if valid else 2,
+            # A pure torque command: the joint-level arrays empty (the bags of before).
+            **{f: np.zeros(0) for f in JOINT_LEVEL_FIELDS},
         )
         recv = stamp + (2 * DT_NS + COMMAND_LATENCY_NS if late else COMMAND_LATENCY_NS)
         out.append(("/exo/joint_torque_command", recv, cmd, cmd_t.__msgtype__))

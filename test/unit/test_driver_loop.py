@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from exo_core.control.joint_impedance import JointSetpoint, evaluate
 from exo_core.driver.loop import DriverLoop, FloatArray, JointsFault, LoopConfig
 from exo_core.errors import ConfigError
 from exo_core.interfaces import DiagnosticLevel
@@ -38,6 +39,7 @@ def config(**changes: Any) -> LoopConfig:
         arm_after_periods=3,
         arm_timeout_s=0.5,
         latency_capacity=1000,
+        effort_limit_nm=(1e6,) * N,
         republish_s=0.01,
     )
     return dataclasses.replace(base, **changes)
@@ -85,6 +87,9 @@ class Joints:
             return round(self._clock.t * 1e9)
         return len(self.applied) * PERIOD_NS
 
+    def state(self) -> tuple[FloatArray, FloatArray]:
+        return np.zeros(N), np.zeros(N)
+
     def apply(self, tau_nm: FloatArray) -> FloatArray:
         if self.fail_at is not None and len(self.applied) == self.fail_at:
             self.fail_at = None  # fails once: the latch, not the joints, keeps torque off
@@ -126,7 +131,7 @@ def command_for(stamp_ns: int) -> FloatArray:
 
 
 def answer_all(loop: DriverLoop, stamp_ns: int) -> None:
-    loop.submit(command_for(stamp_ns), stamp_ns)
+    loop.submit(JointSetpoint.torque(command_for(stamp_ns), N), stamp_ns)
 
 
 def run_in_thread(loop: DriverLoop, timeout_s: float = 10.0) -> None:
@@ -282,7 +287,7 @@ def _answer_rt(skip_from: int | None = None) -> Callable[[DriverLoop, int], None
     def answer(loop: DriverLoop, stamp_ns: int) -> None:
         count[0] += 1
         if skip_from is None or count[0] < skip_from:
-            loop.submit(_rt_command(stamp_ns), stamp_ns)
+            loop.submit(JointSetpoint.torque(_rt_command(stamp_ns), N), stamp_ns)
 
     return answer
 
@@ -320,10 +325,103 @@ def test_realtime_loop_that_never_closes_is_a_fault() -> None:
 
     def every_other(loop: DriverLoop, stamp_ns: int) -> None:
         if (stamp_ns // PERIOD_NS) % 2 == 0:
-            loop.submit(_rt_command(stamp_ns), stamp_ns)
+            loop.submit(JointSetpoint.torque(_rt_command(stamp_ns), N), stamp_ns)
 
     loop, _, _, _ = make(realtime(arm_timeout_s=0.1), 300, every_other, clock)
     loop.run()
     fault = loop.latch.fault
     assert fault is not None and fault.code is FaultCode.LOOP_NEVER_CLOSED
     assert fault.at_s == pytest.approx(100.0 + 0.101, abs=0.003)
+
+
+# -- the joint-level law -------------------------------------------------------------------
+
+
+class StateJoints(Joints):
+    """Joints at a fixed, non-zero state."""
+
+    Q = np.array([0.1, -0.2, 0.3])
+    QD = np.array([0.5, 0.0, -1.0])
+
+    def state(self) -> tuple[FloatArray, FloatArray]:
+        return self.Q, self.QD
+
+
+def impedance_setpoint() -> JointSetpoint:
+    return JointSetpoint.checked(
+        [0.2, -0.1, 0.0], [0.0, 0.1, 0.0], [80.0, 80.0, 50.0], [12.0, 12.0, 2.0],
+        [1.0, 2.0, 3.0], [100.0, 100.0, 5.0], N,
+    )  # fmt: skip
+
+
+def test_lockstep_evaluates_the_setpoint_on_the_state_it_answers() -> None:
+    sp = impedance_setpoint()
+    joints = StateJoints(3)
+    loop = DriverLoop(
+        config(effort_limit_nm=(50.0, 50.0, 50.0)),
+        joints,
+        lambda stamp, _tau: loop.submit(sp, stamp),
+        Log(),
+    )
+    joints.loop = loop
+    run_in_thread(loop)
+    expected = evaluate(sp, StateJoints.Q, StateJoints.QD, np.full(N, 50.0)).total_nm
+    assert len(joints.applied) == 3
+    for tau in joints.applied:
+        np.testing.assert_array_equal(tau, expected)
+    assert expected[2] == -5.0  # the command's own limit, below the joints' 50 N·m
+
+
+def test_realtime_setpoint_stiffness_ramps_out_with_age() -> None:
+    """Answers stop: the last setpoint's stiffness ramps out from hold to timeout."""
+    clock = FakeClock()
+    sp = impedance_setpoint()
+    count = [0]
+
+    def answer_first_ten(loop: DriverLoop, stamp_ns: int) -> None:
+        count[0] += 1
+        if count[0] <= 10:
+            loop.submit(sp, stamp_ns)
+
+    cfg = realtime(command_timeout_s=0.02, setpoint_hold_s=0.005, max_consecutive_misses=1000)
+    joints = StateJoints(40, clock)
+    published: list[int] = []
+    holder: list[DriverLoop] = []
+
+    def publish(stamp: int, _tau: FloatArray) -> None:
+        published.append(stamp)
+        answer_first_ten(holder[0], stamp)
+
+    loop = DriverLoop(cfg, joints, publish, Log(), clock=clock, sleep_until=clock.sleep_until)
+    holder.append(loop)
+    joints.loop = loop
+    loop.run()
+    rule = cfg.age_rule()
+    limit = np.array(cfg.effort_limit_nm)
+    arrival = 100.0 + 0.009  # the 10th state, answered at once
+    for i, tau in enumerate(joints.applied):
+        age = 100.0 + 0.001 * (i + 1) - arrival
+        if i < 9 or abs(age - cfg.command_timeout_s) < 1e-9:
+            continue  # periods 1..9 use setpoints younger than 1 ms; the timeout is a tie
+        if rule.expired(age):
+            assert not tau.any(), i
+        else:
+            expected = evaluate(sp, StateJoints.Q, StateJoints.QD, limit, age_s=age, rule=rule)
+            np.testing.assert_allclose(tau, expected.total_nm, atol=1e-9, err_msg=str(i))
+    scales = [rule.stiffness_scale(0.001 * k) for k in range(25)]
+    assert scales[5] == 1.0 and 0.0 < scales[12] < 1.0 and scales[20] == 0.0
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"effort_limit_nm": (1.0, 1.0)},
+        {"effort_limit_nm": (1.0, 0.0, 1.0)},
+        {"effort_limit_nm": (1.0, float("inf"), 1.0)},
+        {"effort_limit_nm": [1.0, 1.0, 1.0]},
+        {"setpoint_hold_s": 0.05},  # not below command_timeout_s
+    ],
+)
+def test_bad_limits_and_age_rules_are_refused(change: dict[str, Any]) -> None:
+    with pytest.raises(ConfigError):
+        config(**change)

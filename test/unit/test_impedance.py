@@ -134,6 +134,32 @@ def test_exact_formula_on_random_inputs():
         assert not out.saturated.any()
 
 
+def test_joint_level_setpoint_gives_the_controllers_torque_exactly():
+    """A driver evaluating the command's setpoint on the same state gets the same torque,
+    bit for bit, in every status: ramping, active, saturated, gravity only, stale state."""
+    from exo_core.control.joint_impedance import evaluate
+
+    rng = np.random.default_rng(RNG_SEED)
+    driver_limit = np.array([150.0, 70.0, 168.0])  # at least the controller's
+    limits = TorqueLimits.from_values([60.0, 60.0, 30.0])
+    ctrl = make_controller(torque_limits=limits, pd_ramp_s=0.5)
+    statuses = set()
+    for i in range(300):
+        q, qd, q_ref, qd_ref = (rng.normal(size=3) for _ in range(4))
+        g_exo, g_human = rng.normal(scale=20, size=3), rng.normal(scale=10, size=3)
+        fresh_ref = i not in (100, 101)  # gravity only, then the ramp again
+        fresh_state = i != 200
+        out = ctrl.compute(
+            q, qd, q_ref, qd_ref, g_exo, g_human, fresh_state, fresh_ref, now_s=0.01 * i
+        )
+        statuses.add(out.status)
+        again = evaluate(out.setpoint, q, qd, driver_limit)
+        np.testing.assert_array_equal(again.total_nm, out.total_nm)
+        np.testing.assert_array_equal(again.saturated, out.saturated)
+    assert {ControlStatus.RAMPING, ControlStatus.ACTIVE, ControlStatus.REFERENCE_STALE} <= statuses
+    assert ControlStatus.STATE_STALE in statuses
+
+
 def test_paper_defaults():
     gains = ImpedanceGains()
     np.testing.assert_array_equal(gains.kp_nm_per_rad, [80, 80, 50])

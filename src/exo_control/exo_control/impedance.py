@@ -40,6 +40,7 @@ import numpy.typing as npt
 from exo_control.errors import ControlError
 from exo_control.node_params import IMPEDANCE_CONTROLLER
 from exo_core import params
+from exo_core.control.joint_impedance import JointSetpoint, evaluate
 from exo_core.errors import ConfigError
 from exo_core.interfaces import ControlStatus
 from exo_core.joints import SLE_JOINT_NAMES
@@ -310,6 +311,10 @@ class TorqueParts(NamedTuple):
         saturated: Per joint, whether the total was clipped.
         status: Why the command looks like this.
         pd_scale: Ramp factor applied to the PD part, in [0, 1].
+        setpoint: The same command at joint level (reference, ramped gains, gravity as
+            feedforward, the torque limit) for a driver that closes the law itself;
+            `exo_core.control.joint_impedance.evaluate` of it on the state this command
+            was computed from gives `total_nm` exactly.
     """
 
     total_nm: FloatArray
@@ -318,6 +323,7 @@ class TorqueParts(NamedTuple):
     saturated: BoolArray
     status: ControlStatus
     pd_scale: float
+    setpoint: JointSetpoint
 
     @property
     def reason(self) -> str:
@@ -355,7 +361,6 @@ class ImpedanceController:
         gains = self._config.gains
         self._gains = gains
         self._limit_nm = np.array(self._config.torque_limits.max_torque_nm)
-        self._neg_limit_nm = -self._limit_nm
         self._f_human = float(self._config.human_gravity_fraction)
         self._f_from = self._f_human
         self._f_blend_pending = False
@@ -373,8 +378,6 @@ class ImpedanceController:
         # Last valid gravity torque (for a stale state).
         self._last_gravity_nm: FloatArray | None = None
         # Scratch buffers of the hot path.
-        self._e = np.zeros(N_JOINTS)
-        self._ed = np.zeros(N_JOINTS)
         self._zero = np.zeros(N_JOINTS)
         self._zero.flags.writeable = False
 
@@ -434,7 +437,6 @@ class ImpedanceController:
         """
         self._config = dataclasses.replace(self._config, torque_limits=limits)
         self._limit_nm = np.array(limits.max_torque_nm)
-        self._neg_limit_nm = -self._limit_nm
 
     def set_human_gravity_fraction(self, fraction: float) -> GainUpdate:
         """Change f in G = G_exo + f * G_human, blended in over ``pd_ramp_s``.
@@ -484,7 +486,7 @@ class ImpedanceController:
             status = ControlStatus.NO_STATE if status is ControlStatus.STATE_STALE else status
         else:
             gravity = self._last_gravity_nm.copy()
-        return self._finish(np.zeros(N_JOINTS), gravity, status, 0.0)
+        return self._gravity_only(gravity, status)
 
     def compute(
         self,
@@ -550,7 +552,7 @@ class ImpedanceController:
                 if q_ref_rad is None
                 else ControlStatus.REFERENCE_STALE
             )
-            return self._finish(np.zeros(N_JOINTS), gravity, status, 0.0)
+            return self._gravity_only(gravity, status)
 
         try:
             q_ref = np.asarray(q_ref_rad, dtype=np.float64)
@@ -560,13 +562,22 @@ class ImpedanceController:
         if q_ref.shape != (3,) or qd_ref.shape != (3,):
             self._diagnose(q_ref=q_ref_rad, qd_ref=qd_ref_rad_s)
 
+        # One finiteness check for every input (NaN/inf propagate into the sum), before
+        # the ramp's scale could multiply an infinity by zero; another for overflow after.
+        if not math.isfinite(float(q.sum() + qd.sum() + q_ref.sum() + qd_ref.sum())):
+            self._diagnose(q=q_rad, qd=qd_rad_s, q_ref=q_ref_rad, qd_ref=qd_ref_rad_s)
         kp, kd, gain_t0_s, gains_done = self._gains_at(now_s)
-        e = np.subtract(q_ref, q, out=self._e)  # q~ = q_ref - q
-        ed = np.subtract(qd_ref, qd, out=self._ed)  # q~dot = qd_ref - qd
-        pd = kp * e
-        pd += kd * ed  # Kp q~ + Kd q~dot (Eq. 23)
-        # One finiteness check for every input: NaN/inf propagate into pd or gravity.
-        if not math.isfinite(float(pd.sum() + gravity.sum())):
+        ramp_t0_s = now_s if self._ramp_t0_s is None else self._ramp_t0_s
+        scale = (now_s - ramp_t0_s) / self._ramp_s
+        scale = 0.0 if scale < 0.0 else (1.0 if scale > 1.0 else scale)
+        # The ramp scales the gains the setpoint carries: Kp q~ + Kd q~dot (Eq. 23), with
+        # q~ = q_ref - q and q~dot = qd_ref - qd, evaluated by the law a driver uses.
+        kp_used, kd_used = (kp, kd) if scale >= 1.0 else (kp * scale, kd * scale)
+        setpoint = JointSetpoint(
+            np.array(q_ref), np.array(qd_ref), kp_used, kd_used, gravity, self._limit_nm
+        )
+        torque = evaluate(setpoint, q, qd, self._limit_nm)
+        if not math.isfinite(float(torque.pd_nm.sum() + gravity.sum())):
             self._diagnose(
                 q=q_rad, qd=qd_rad_s, g_exo=g_exo_nm, g_human=g_human_nm,
                 q_ref=q_ref_rad, qd_ref=qd_ref_rad_s,
@@ -575,18 +586,15 @@ class ImpedanceController:
         self._commit_gains(kp, kd, gain_t0_s, gains_done)
         self._commit_fraction(f_human, f_t0_s, f_done)
         self._last_gravity_nm = gravity.copy()
-        if self._ramp_t0_s is None:
-            self._ramp_t0_s = now_s
-        scale = (now_s - self._ramp_t0_s) / self._ramp_s
-        scale = 0.0 if scale < 0.0 else (1.0 if scale > 1.0 else scale)
-        if scale < 1.0:
-            pd *= scale
+        self._ramp_t0_s = ramp_t0_s
         status = (
             ControlStatus.ACTIVE
             if scale >= 1.0 and not self._gain_blend_pending
             else ControlStatus.RAMPING
         )
-        return self._finish(pd, gravity, status, scale)
+        return TorqueParts(
+            torque.total_nm, torque.pd_nm, gravity, torque.saturated, status, scale, setpoint
+        )
 
     def compute_with_model(
         self,
@@ -664,13 +672,14 @@ class ImpedanceController:
         if done:
             self._f_blend_pending = False
 
-    def _finish(
-        self, pd: FloatArray, gravity: FloatArray, status: ControlStatus, scale: float
-    ) -> TorqueParts:
-        raw = pd + gravity
-        total = np.clip(raw, self._neg_limit_nm, self._limit_nm)
-        saturated = np.abs(raw) > self._limit_nm
-        return TorqueParts(total, pd, gravity, saturated, status, scale)
+    def _gravity_only(self, gravity: FloatArray, status: ControlStatus) -> TorqueParts:
+        """No PD: the gravity torque as a feedforward, clipped (zero gains at joint level)."""
+        zero = self._zero
+        setpoint = JointSetpoint(zero, zero, zero, zero, gravity, self._limit_nm)
+        torque = evaluate(setpoint, zero, zero, self._limit_nm)
+        return TorqueParts(
+            torque.total_nm, torque.pd_nm, gravity, torque.saturated, status, 0.0, setpoint
+        )
 
     @staticmethod
     def _diagnose(**inputs: npt.ArrayLike | None) -> NoReturn:

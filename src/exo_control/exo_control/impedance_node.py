@@ -286,6 +286,13 @@ class ImpedanceControllerNode(Node):
         msg.effort_gravity = parts.gravity_nm.tolist()
         msg.saturated = [bool(s) for s in parts.saturated]
         msg.status = int(parts.status)
+        sp = parts.setpoint  # the same command at joint level (exo_core.control)
+        msg.position = sp.position_rad.tolist()
+        msg.velocity = sp.velocity_rad_s.tolist()
+        msg.stiffness = sp.stiffness_nm_per_rad.tolist()
+        msg.damping = sp.damping_nm_s_per_rad.tolist()
+        msg.effort_feedforward = sp.feedforward_nm.tolist()
+        msg.effort_limit = sp.effort_limit_nm.tolist()
         self.cmd_pub.publish(msg)
         self.counts["commands"] += 1
         self.counts["saturated"] += int(any(msg.saturated))

@@ -19,3 +19,15 @@ uint8 STATUS_STATE_STALE = 4        # joint state stale: gravity of the last val
 uint8 STATUS_NO_STATE = 5           # no valid joint state yet: zero torque
 uint8 STATUS_SAFE_OUTPUT = 6        # an input was refused: gravity of the last valid posture
 uint8 status
+# Joint-level impedance command (exo_core.control.joint_impedance). A joint driver
+# evaluates, on its own newest measured state, every control period,
+#   u = stiffness * (position - q) + damping * (velocity - qd) + effort_feedforward,
+# clipped to +-min(its own torque limit, effort_limit). On the state this command was
+# computed from (state_stamp) u equals `effort`. The six arrays are parallel to `name`,
+# or all empty: then `effort` is a pure torque command (zero stiffness and damping).
+float64[] position            # setpoint q_d, rad
+float64[] velocity            # setpoint qd_d, rad/s
+float64[] stiffness           # Kp, N*m/rad, >= 0 (the PD ramp included)
+float64[] damping             # Kd, N*m*s/rad, >= 0 (the PD ramp included)
+float64[] effort_feedforward  # tau_ff, N*m: the gravity part
+float64[] effort_limit        # the controller's torque limit, N*m, > 0

@@ -52,6 +52,20 @@ SIM_JOINT_DRIVER: Final = (
         range=(0.0001, 1.0),
     ),
     ParamSpec(
+        "setpoint_hold_s",
+        0.005,
+        (
+            "realtime: a setpoint younger than this is used as is; older, its stiffness ramps "
+            "out until command_timeout_s (damping and gravity stay); below command_timeout_s"
+        ),
+        range=(0.0, 1.0),
+    ),
+    ParamSpec(
+        "setpoint_advance",
+        False,
+        "realtime: move the position setpoint along its velocity by its age (q_d + qd_d * age)",
+    ),
+    ParamSpec(
         "initial_position_deg",
         (0.0, 0.0, 0.0),
         "posture at start and on reset (hip, knee, ankle)",

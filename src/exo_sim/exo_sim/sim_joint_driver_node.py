@@ -39,6 +39,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from exo_core import interfaces, rt
+from exo_core.control.joint_impedance import JointSetpoint, SetpointError, setpoint_from_fields
 from exo_core.driver.loop import DriverLoop, FloatArray, JointsFault, LoopConfig
 from exo_core.errors import ConfigError, ExoError
 from exo_core.joints import JointOrder
@@ -79,6 +80,10 @@ class SimulatedJoints:
         """Simulated time in lockstep (continuing across resets), wall time in real time."""
         return self.clock.now_ns if self.lockstep else time.time_ns()
 
+    def state(self) -> tuple[FloatArray, FloatArray]:
+        """The leg's positions and velocities (the arrays of the state just published)."""
+        return self.leg.q_rad, self.leg.qd_rad_s
+
     def apply(self, tau_nm: FloatArray) -> FloatArray:
         """Integrate one period; a non-finite state is a JointsFault (INTEGRATION)."""
         try:
@@ -97,6 +102,33 @@ class SimulatedJoints:
         Simulated time goes on across a reset: nodes refuse time running backwards.
         """
         self.leg.reset(self.q0, np.zeros(len(self.names)))
+
+
+def command_setpoint(msg: JointTorqueCommand, order: JointOrder) -> JointSetpoint:
+    """The joint-level setpoint of a command, in model order.
+
+    Names and `effort` are always checked; the six joint-level arrays are all empty (a
+    pure torque command: `effort`) or all parallel to `name`.
+
+    Raises:
+        CommandRejected, SetpointError: with the field and the reason.
+    """
+    tau = validate_command(msg.name, msg.effort, order)
+    fields = {name: getattr(msg, JOINT_LEVEL_FIELDS[name]) for name in JOINT_LEVEL_FIELDS}
+    if all(len(v) == 0 for v in fields.values()):
+        return JointSetpoint.torque(tau, len(order))
+    return setpoint_from_fields(msg.name, dict(fields), order)
+
+
+#: The message field of each joint-level setpoint field (exo_core.control.joint_impedance).
+JOINT_LEVEL_FIELDS = {
+    "position": "position",
+    "velocity": "velocity",
+    "stiffness": "stiffness",
+    "damping": "damping",
+    "feedforward": "effort_feedforward",
+    "effort_limit": "effort_limit",
+}
 
 
 class SimJointDriver(LifecycleNode):
@@ -222,6 +254,9 @@ class SimJointDriver(LifecycleNode):
             arm_after_periods=int(p("arm_after_periods").value),
             arm_timeout_s=float(p("arm_timeout_s").value),
             latency_capacity=int(p("latency_capacity").value),
+            effort_limit_nm=tuple(lim.torque_max_nm for lim in limits),
+            setpoint_hold_s=float(p("setpoint_hold_s").value),
+            setpoint_advance=bool(p("setpoint_advance").value),
             report_streak_limit=int(p("report_streak_limit").value),
         )
         self.joints = SimulatedJoints(leg, q0, lockstep)
@@ -292,14 +327,14 @@ class SimJointDriver(LifecycleNode):
         if loop is None or order is None:
             return  # unconfigured: nothing to command
         try:
-            tau = validate_command(msg.name, msg.effort, order)
-        except CommandRejected as exc:
+            setpoint = command_setpoint(msg, order)
+        except (CommandRejected, SetpointError) as exc:
             loop.reject(exc.reason)
             self.get_logger().warning(
                 f"rejected torque command: {exc.reason}", throttle_duration_sec=1.0
             )
             return
-        loop.submit(tau, ros_util.stamp_ns(msg.state_stamp))
+        loop.submit(setpoint, ros_util.stamp_ns(msg.state_stamp))
 
     # -- services and diagnostics ---------------------------------------------------------
 

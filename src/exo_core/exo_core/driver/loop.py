@@ -18,6 +18,12 @@ Modes:
   a miss streak longer than `max_consecutive_misses` latches a fault, and so do commands
   that arrive but never close the loop within `arm_timeout_s` of the first one.
 
+The command is a joint-level setpoint (exo_core.control.joint_impedance): each period the
+loop evaluates its law on the joints' state of that period, clipped to the joints' torque
+limit. In lockstep that is the state the command was computed from, so the torque is the
+controller's own prediction; in real time it is the newest state, with the setpoint's
+age rule (`setpoint_hold_s`, then the stiffness ramps out until `command_timeout_s`).
+
 Invariants: a latched fault (exo_core.safety.latch) makes every period apply zero torque
 until `clear_fault`; a command older than `command_timeout_s` is never applied (zero
 torque); the start gate, while closed, stops time (nothing is applied or published).
@@ -36,6 +42,7 @@ import numpy as np
 import numpy.typing as npt
 
 from exo_core import rt
+from exo_core.control.joint_impedance import AgeRule, JointSetpoint, evaluate
 from exo_core.driver.report import ReportCounters, TimingReport
 from exo_core.errors import ConfigError, ExoError
 from exo_core.interfaces import NS_PER_S, DiagnosticLevel
@@ -70,6 +77,10 @@ class Joints(Protocol):
 
     def stamp_ns(self) -> int:
         """Stamp of the current state (simulated time in lockstep, wall time otherwise)."""
+        ...
+
+    def state(self) -> tuple[FloatArray, FloatArray]:
+        """The current measured positions (rad) and velocities (rad/s), model order."""
         ...
 
     def apply(self, tau_nm: FloatArray) -> FloatArray:
@@ -117,14 +128,36 @@ class LoopConfig:
     arm_after_periods: int
     arm_timeout_s: float
     latency_capacity: int
+    effort_limit_nm: tuple[float, ...]
+    """The joints' torque limit (N·m, positive, one per joint): every command is clipped
+    to the smaller of it and the command's own limit."""
+    setpoint_hold_s: float = 0.0
+    """Real time: a setpoint younger than this is used as is; older, its stiffness ramps
+    out until command_timeout_s (must be smaller)."""
+    setpoint_advance: bool = False
+    """Real time: move the position setpoint along its velocity by its age."""
     report_streak_limit: int = 0
     republish_s: float = 0.1
     """Wall time between offers of a state nobody answered yet, and the poll of a closed
     gate or a latched lockstep loop (s)."""
 
     def __post_init__(self) -> None:
+        limits = self.effort_limit_nm
+        if (
+            not isinstance(limits, tuple)
+            or len(limits) != self.n_joints
+            or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and v < math.inf
+                for v in limits
+            )
+        ):
+            raise ConfigError(
+                f"effort_limit_nm must be {self.n_joints} positive finite numbers, got {limits!r}"
+            )
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "effort_limit_nm":
+                continue
             if f.type == "bool":
                 if not isinstance(value, bool):
                     raise ConfigError(f"{f.name} must be a bool, got {value!r}")
@@ -143,6 +176,15 @@ class LoopConfig:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
         if self.max_miss_ratio > 1:
             raise ConfigError(f"max_miss_ratio must be in [0, 1], got {self.max_miss_ratio}")
+        self.age_rule()  # hold_s < command_timeout_s
+
+    def age_rule(self) -> AgeRule:
+        """The setpoint age rule of real time.
+
+        Raises:
+            ConfigError: setpoint_hold_s is not below command_timeout_s.
+        """
+        return AgeRule(self.setpoint_hold_s, self.command_timeout_s, self.setpoint_advance)
 
     @property
     def period_s(self) -> float:
@@ -194,11 +236,14 @@ class DriverLoop:
             clock=clock,
         )
         self.report = TimingReport(config.latency_capacity, clock)
+        self._limit_nm = np.array(config.effort_limit_nm, dtype=np.float64)
+        self._limit_nm.setflags(write=False)
+        self._rule = config.age_rule()
         self.joints_lock = threading.Lock()
         """Held while the joints apply a period; hold it to reset them from another thread."""
         # Shared between the node's callbacks and the loop thread (under _cond).
         self._cond = threading.Condition(threading.Lock())
-        self._cmd_tau = np.zeros(config.n_joints)
+        self._cmd = JointSetpoint.zero(config.n_joints)
         self._cmd_state_ns = -1  # state stamp the newest valid command answers
         self._cmd_arrival = -math.inf  # clock() of its arrival
         self._published_at: dict[int, float] = {}
@@ -215,11 +260,11 @@ class DriverLoop:
 
     # -- the node's side ------------------------------------------------------------------
 
-    def submit(self, tau_nm: FloatArray, state_ns: int) -> None:
+    def submit(self, setpoint: JointSetpoint, state_ns: int) -> None:
         """A validated command computed from the state stamped `state_ns` (any thread)."""
         arrival = self._clock()
         with self._cond:
-            self._cmd_tau = tau_nm
+            self._cmd = setpoint
             self._cmd_state_ns = state_ns
             self._cmd_arrival = arrival
             self._cond.notify_all()
@@ -423,7 +468,7 @@ class DriverLoop:
                 return
             stamp = self._joints.stamp_ns()
             self._publish(stamp, tau_applied)
-            answered, tau = self._wait_command(stamp, started)
+            answered, setpoint = self._wait_command(stamp, started)
             if self._stop.is_set():
                 return
             started = True
@@ -440,9 +485,13 @@ class DriverLoop:
                     f"{self.config.lockstep_command_wait_s:.2f} s; integrating with zero torque"
                 )
                 tau = self._zeros()
+            else:
+                # On the state the command was computed from: the controller's prediction.
+                q, qd = self._joints.state()
+                tau = evaluate(setpoint, q, qd, self._limit_nm).total_nm
             tau_applied = self._apply(tau)
 
-    def _wait_command(self, stamp: int, started: bool) -> tuple[bool, FloatArray]:
+    def _wait_command(self, stamp: int, started: bool) -> tuple[bool, JointSetpoint]:
         """Wait for the command answering the state `stamp` (lockstep).
 
         Before the first command ever arrives the wait has no limit: behind the start
@@ -464,7 +513,7 @@ class DriverLoop:
                         self._publish(stamp, self._zeros())
                     finally:
                         self._cond.acquire()
-            return self._cmd_state_ns == stamp, self._cmd_tau.copy()
+            return self._cmd_state_ns == stamp, self._cmd
 
     # real time
 
@@ -505,7 +554,7 @@ class DriverLoop:
         with self._cond:
             answered = self._cmd_state_ns == stamp
             latency = self._cmd_arrival - self._published_at.get(stamp, now) if answered else None
-            tau = self._cmd_tau.copy()
+            setpoint = self._cmd
             age = now - self._cmd_arrival
         self._streak = self._streak + 1 if answered else 0
         if answered and self._first_answer is None:
@@ -532,7 +581,8 @@ class DriverLoop:
                 f"control loop missed {c.consecutive_misses} deadlines in a row "
                 f"({c.late} late, {c.missing} missing of {c.periods})",
             )
-        if self.latch.active or age > self.config.command_timeout_s:
+        if self.latch.active or self._rule.expired(age):
             self.zero_torque_periods += 1
             return self._zeros()
-        return tau
+        q, qd = self._joints.state()
+        return evaluate(setpoint, q, qd, self._limit_nm, age_s=age, rule=self._rule).total_nm
