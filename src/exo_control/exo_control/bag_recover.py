@@ -104,8 +104,10 @@ _TORN: Final = (_TornError, McapError, ChunkError, struct.error, ValueError)
 class _WholeReads(io.BufferedIOBase):
     """A binary file whose reads return all the bytes asked for, or raise `_TornError`.
 
-    `StreamReader` takes a short read at the end of a file as the record's data; here a
-    record that runs past the end is torn instead.
+    `StreamReader` reads what is left of a record at the end of its input and fails only
+    later, if at all (on the record's padding); through this wrapper the short read
+    itself fails, so a record that runs past the end is torn where it starts, whatever
+    its type, and the end of a chunk's records is told from a record cut by it.
     """
 
     def __init__(self, raw: BinaryIO) -> None:
