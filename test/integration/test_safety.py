@@ -26,13 +26,16 @@ def realtime(key: tuple[str, str], **extra: str) -> Any:
     return spec.__class__(**{**spec.__dict__, "parameters": params})
 
 
-#: A relaxed real-time loop (200 Hz, 5 ms deadline, a fault after 1 s of misses): this
-#: test checks the fault, not the speed of a loaded test machine (bench/loop_timing.py
-#: measures that). With 40 misses (0.2 s) a stall of the loaded CI machine latched the
-#: fault before the loop had carried any torque, and the test timed out.
+#: A relaxed real-time loop (200 Hz; a setpoint is late beyond 20 ms and expired beyond
+#: 0.1 s; a streak fault after 1 s of late setpoints): this test checks the fault, not the
+#: speed of a loaded test machine (bench/loop_timing.py measures that). With tight bounds
+#: a stall of the loaded CI machine latched the fault before the loop had carried any
+#: torque, and the test timed out.
 RELAXED = {
     "control_period_s": "0.005",
-    "deadline_s": "0.005",
+    "deadline_s": "0.02",
+    "command_timeout_s": "0.1",
+    "setpoint_hold_s": "0.05",
     "arm_after_periods": "20",
     "max_consecutive_misses": "200",
 }
@@ -96,14 +99,17 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
 
     wait_until(faulted, 15.0, "the driver's safety fault", probe.spin, group.check_alive)
     status = driver_status()
-    assert "deadline" in status.message
     values = {kv.key: kv.value for kv in status.values}
     assert values[interfaces.DIAG_ROLE] == interfaces.ROLE_JOINT_DRIVER
     # A streak of misses once the watch is armed; on a loaded machine the loop may not have
     # armed (20 answered periods in a row) before the kill, and then the arming timeout is
     # the fault: either is the latched fault of an unanswered loop.
     code = values[interfaces.DIAG_FAULT_CODE]
-    assert code in (FaultCode.DEADLINE_STREAK.value, FaultCode.LOOP_NEVER_CLOSED.value)
+    assert code in (
+        FaultCode.SETPOINT_EXPIRED.value,
+        FaultCode.DEADLINE_STREAK.value,
+        FaultCode.LOOP_NEVER_CLOSED.value,
+    )
     wait_until(
         lambda: bool(states) and all(e == 0.0 for e in states[-1].effort),
         5.0,

@@ -259,21 +259,25 @@ def test_a_loop_that_raises_latches_loop_died_and_reraises() -> None:
 
 
 def realtime(**changes: Any) -> LoopConfig:
-    return config(lockstep=False, **changes)
+    return config(**{"lockstep": False, "deadline_s": 0.0025, **changes})
 
 
-def test_realtime_answers_on_time_are_applied_and_arm_the_watch() -> None:
+def test_realtime_fresh_setpoints_are_applied_and_arm_the_watch() -> None:
     clock = FakeClock()
     loop, joints, log, published = make(realtime(), 50, _answer_rt(), clock)
     loop.run()
     assert len(joints.applied) == 50
-    # Each period applies the command of the state published before it.
+    # Each period applies the command of the state published before it, one period old.
     for i, tau in enumerate(joints.applied):
         np.testing.assert_array_equal(tau, _rt_command(published[i]))
     c = loop.monitor.counters()
-    assert c.on_time == c.periods == 50 - 3 + 1  # armed at the 3rd answered period
+    assert c.on_time == c.periods == 50 - 3 + 1  # armed at the 3rd fresh period
+    ages = loop.report.ages.samples_s()
+    np.testing.assert_allclose(ages, 0.001, atol=1e-9)
     assert any("armed after 3 periods" in m for _, m in log.lines)
     assert loop.health().level is DiagnosticLevel.OK
+    summary = loop.timing_summary()
+    assert summary["started_within_0_1ms_share"] == 1.0 and summary["skipped_periods"] == 0
 
 
 def _rt_command(stamp_ns: int) -> FloatArray:
@@ -292,16 +296,17 @@ def _answer_rt(skip_from: int | None = None) -> Callable[[DriverLoop, int], None
     return answer
 
 
-def test_realtime_miss_streak_latches_a_fault_and_zero_torque() -> None:
+def test_realtime_late_setpoint_streak_latches_a_fault_and_zero_torque() -> None:
     clock = FakeClock()
-    # Answers stop after the 20th state: the 6th miss in a row (> 5) is the fault.
+    # Answers stop after the 20th state (published at 100.019 s): at period p the setpoint
+    # is p - 19 ms old, late from 3 ms (p = 22); the 6th late period in a row (> 5) faults.
     loop, joints, _, _ = make(realtime(command_timeout_s=1.0), 40, _answer_rt(21), clock)
     loop.run()
     fault = loop.latch.fault
     assert fault is not None and fault.code is FaultCode.DEADLINE_STREAK
-    assert "missed 6 deadlines in a row" in fault.reason
+    assert "for 6 periods in a row" in fault.reason
     first_zero = next(i for i, tau in enumerate(joints.applied) if not tau.any())
-    assert first_zero == 25  # periods 20..24 keep the last command (not yet too old)
+    assert first_zero == 26  # periods 20..26 keep the last setpoint
     assert all(not tau.any() for tau in joints.applied[first_zero:])
     assert loop.health().level is DiagnosticLevel.ERROR
     cleared = loop.clear_fault()
@@ -309,29 +314,48 @@ def test_realtime_miss_streak_latches_a_fault_and_zero_torque() -> None:
     assert loop.latch.fault is None and loop.monitor.counters().periods == 0
 
 
-def test_realtime_stale_command_is_never_applied() -> None:
+def test_realtime_expired_setpoint_is_a_fault_and_never_applied() -> None:
     clock = FakeClock()
-    # 50 ms timeout at 1 ms: answers stop after state 10; from 51 periods on, zeros.
+    # 50 ms timeout: answers stop after state 10 (published at 100.009 s).
     loop, joints, _, _ = make(realtime(max_consecutive_misses=1000), 80, _answer_rt(11), clock)
     loop.run()
-    assert loop.latch.fault is None
+    fault = loop.latch.fault
+    assert fault is not None and fault.code is FaultCode.SETPOINT_EXPIRED
     applied_nonzero = [i for i, tau in enumerate(joints.applied) if tau.any()]
-    assert max(applied_nonzero) <= 10 + 50
-    assert all(not tau.any() for tau in joints.applied[62:])
+    assert max(applied_nonzero) <= 9 + 50
+    assert all(not tau.any() for tau in joints.applied[60:])
 
 
-def test_realtime_loop_that_never_closes_is_a_fault() -> None:
+def test_realtime_setpoints_that_never_stay_fresh_are_a_fault() -> None:
     clock = FakeClock()
 
-    def every_other(loop: DriverLoop, stamp_ns: int) -> None:
-        if (stamp_ns // PERIOD_NS) % 2 == 0:
+    def every_fourth(loop: DriverLoop, stamp_ns: int) -> None:
+        if (stamp_ns // PERIOD_NS) % 4 == 0:
             loop.submit(JointSetpoint.torque(_rt_command(stamp_ns), N), stamp_ns)
 
-    loop, _, _, _ = make(realtime(arm_timeout_s=0.1), 300, every_other, clock)
+    # Ages 1, 2, 3, 4 ms against a 2.5 ms timeout: fresh two periods in a row at most.
+    cfg = realtime(command_timeout_s=0.0025, deadline_s=0.002, arm_timeout_s=0.1)
+    loop, _, _, _ = make(cfg, 300, every_fourth, clock)
     loop.run()
     fault = loop.latch.fault
     assert fault is not None and fault.code is FaultCode.LOOP_NEVER_CLOSED
-    assert fault.at_s == pytest.approx(100.0 + 0.101, abs=0.003)
+    assert fault.at_s == pytest.approx(100.0 + 0.101, abs=0.004)
+    assert not loop.monitor.counters().periods  # never armed
+
+
+def test_commands_for_unknown_or_older_states_are_refused() -> None:
+    """A second publisher or a late duplicate never displaces the setpoint in force."""
+    clock = FakeClock()
+    loop, _, _, published = make(realtime(), 5, None, clock)
+    loop._publish(1_000, np.zeros(N))  # two states, as the loop publishes them
+    loop._publish(2_000, np.zeros(N))
+    assert loop.submit(JointSetpoint.torque(np.ones(N), N), 2_000)
+    assert not loop.submit(JointSetpoint.torque(np.full(N, 9.0), N), 1_000)
+    assert "older than the one in force" in loop.last_reject
+    assert not loop.submit(JointSetpoint.torque(np.full(N, 9.0), N), 10**18)
+    assert "did not publish" in loop.last_reject
+    assert loop.rejected == 2
+    assert published == [1_000, 2_000]
 
 
 # -- the joint-level law -------------------------------------------------------------------

@@ -127,7 +127,8 @@ def test_malformed_latency_raises(latency_s: float) -> None:
         ((PERIOD_S, -1, 0.5, 10), {}, "max_consecutive_misses"),
         ((PERIOD_S, 3, 1.5, 10), {}, "max_miss_ratio"),
         ((PERIOD_S, 3, 0.5, 0), {}, "window"),
-        ((PERIOD_S, 3, 0.5, 10), {"deadline_s": 2e-3}, "deadline_s"),
+        ((PERIOD_S, 3, 0.5, 10), {"deadline_s": -2e-3}, "deadline_s"),
+        ((PERIOD_S, 3, 0.5, 10), {"deadline_s": math.inf}, "deadline_s"),
         ((PERIOD_S, 3, 0.5, 10), {"latency_capacity": 0}, "capacity"),
     ],
 )

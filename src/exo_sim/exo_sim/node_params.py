@@ -48,7 +48,7 @@ SIM_JOINT_DRIVER: Final = (
     ParamSpec(
         "command_timeout_s",
         0.01,
-        "age after which a command is dropped to zero torque",
+        "age after which a setpoint is not used: zero torque, and a safety fault once armed",
         range=(0.0001, 1.0),
     ),
     ParamSpec(
@@ -82,14 +82,17 @@ SIM_JOINT_DRIVER: Final = (
     ),
     ParamSpec(
         "deadline_s",
-        0.0005,
-        "realtime: state-to-command latency bound, s (0.5 ms: the safe bound of docs/PAPERS.md)",
-        range=(1e-05, 0.02),
+        0.003,
+        (
+            "realtime: a setpoint older than this at use is late (its age is at least one "
+            "period: an answer is used from the next period on)"
+        ),
+        range=(1e-05, 1.0),
     ),
     ParamSpec(
         "max_consecutive_misses",
         5,
-        "realtime: misses in a row that make a safety fault",
+        "realtime: periods in a row with a late setpoint that make a safety fault",
         range=(0, 1000),
     ),
     ParamSpec(
@@ -101,13 +104,13 @@ SIM_JOINT_DRIVER: Final = (
     ParamSpec(
         "arm_timeout_s",
         2.0,
-        "realtime: a loop not armed this long after the first command is a fault",
+        "realtime: a watch not armed this long after the first command is a fault",
         range=(0.01, 600.0),
     ),
     ParamSpec(
         "arm_after_periods",
         200,
-        "realtime: answered periods in a row before deadlines are watched",
+        "realtime: periods in a row with a fresh setpoint before its age is watched",
         range=(1, 100000),
     ),
     ParamSpec(

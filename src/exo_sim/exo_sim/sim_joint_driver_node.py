@@ -334,7 +334,10 @@ class SimJointDriver(LifecycleNode):
                 f"rejected torque command: {exc.reason}", throttle_duration_sec=1.0
             )
             return
-        loop.submit(setpoint, ros_util.stamp_ns(msg.state_stamp))
+        if not loop.submit(setpoint, ros_util.stamp_ns(msg.state_stamp)):
+            self.get_logger().warning(
+                f"rejected torque command: {loop.last_reject}", throttle_duration_sec=1.0
+            )
 
     # -- services and diagnostics ---------------------------------------------------------
 

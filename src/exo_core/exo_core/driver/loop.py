@@ -13,10 +13,16 @@ Modes:
   state (matched by the state stamp) has come, or after `lockstep_command_wait_s` of
   wall time with zero torque (counted missing). Before the first command the wait has no
   limit, so a graph started slowly loses nothing.
-- real time: a period every `period_ns` of the clock with the newest command. Deadlines
-  are watched once the loop has closed (`arm_after_periods` answered periods in a row);
-  a miss streak longer than `max_consecutive_misses` latches a fault, and so do commands
-  that arrive but never close the loop within `arm_timeout_s` of the first one.
+- real time: a period every `period_ns` of the clock, the law evaluated on the newest
+  state with the newest setpoint. What is watched is the setpoint's age at use (now minus
+  the publication of the state it was computed from): at least one period, since the
+  answer to a state is used from the next period on. The watch arms once setpoints have
+  been fresh (not expired) for `arm_after_periods` periods in a row; then a setpoint older
+  than `command_timeout_s` latches SETPOINT_EXPIRED, and more than
+  `max_consecutive_misses` periods in a row with a setpoint older than `deadline_s`
+  latch DEADLINE_STREAK. Setpoints that arrive but never stay fresh that long within
+  `arm_timeout_s` of the first latch LOOP_NEVER_CLOSED. The loop's own schedule (how late
+  each period starts, periods skipped after a stall) goes to the timing report.
 
 The command is a joint-level setpoint (exo_core.control.joint_impedance): each period the
 loop evaluates its law on the joints' state of that period, clipped to the joints' torque
@@ -34,6 +40,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Protocol
@@ -56,8 +63,9 @@ FloatArray = npt.NDArray[np.float64]
 DIAG_LATENCY_SAMPLES = 2000
 #: Periods over which the monitor's miss ratio is taken.
 MISS_WINDOW = 1000
-#: States kept for matching an arriving command to its publication time.
-PUBLISHED_KEPT = 64
+#: States kept for matching an arriving command to its publication time (4 s at 1 kHz); a
+#: command for a state not among them (older, or never published here) is refused.
+PUBLISHED_KEPT = 4096
 
 
 class JointsFault(ExoError):  # noqa: N818 (a fault the loop latches, not a caller's error)
@@ -230,7 +238,7 @@ class DriverLoop:
             config.max_consecutive_misses,
             config.max_miss_ratio,
             window=MISS_WINDOW,
-            deadline_s=min(config.deadline_s, config.period_s),
+            deadline_s=config.deadline_s,
             latency_capacity=config.latency_capacity,
             streak_limit=config.report_streak_limit,
             clock=clock,
@@ -246,7 +254,8 @@ class DriverLoop:
         self._cmd = JointSetpoint.zero(config.n_joints)
         self._cmd_state_ns = -1  # state stamp the newest valid command answers
         self._cmd_arrival = -math.inf  # clock() of its arrival
-        self._published_at: dict[int, float] = {}
+        self._cmd_made_at = -math.inf  # clock() of the publication of the state it answers
+        self._published_at: OrderedDict[int, float] = OrderedDict()
         self._gate_open = not config.start_gated
         self._stop = threading.Event()
         # Counters since start (the report's window subtracts its start values).
@@ -260,19 +269,36 @@ class DriverLoop:
 
     # -- the node's side ------------------------------------------------------------------
 
-    def submit(self, setpoint: JointSetpoint, state_ns: int) -> None:
-        """A validated command computed from the state stamped `state_ns` (any thread)."""
+    def submit(self, setpoint: JointSetpoint, state_ns: int) -> bool:
+        """A validated command computed from the state stamped `state_ns` (any thread).
+
+        Returns False, and counts a rejection, for a command that answers a state this
+        loop did not publish (or no longer remembers) or one older than the command in
+        force: a second publisher or a late duplicate never displaces a newer setpoint.
+        """
         arrival = self._clock()
         with self._cond:
-            self._cmd = setpoint
-            self._cmd_state_ns = state_ns
-            self._cmd_arrival = arrival
-            self._cond.notify_all()
             published = self._published_at.get(state_ns)
-        if published is not None:
-            # Timing report only: the latency of every first answer, also those that came
-            # after the period (the monitor sees a command only until the next period).
-            self.report.answered(state_ns, arrival - published)
+            if published is None or state_ns < self._cmd_state_ns:
+                reason = (
+                    f"command for a state this driver did not publish (stamp {state_ns} ns)"
+                    if published is None
+                    else f"command for state {state_ns} ns older than the one in force"
+                )
+            else:
+                reason = ""
+                self._cmd = setpoint
+                self._cmd_state_ns = state_ns
+                self._cmd_arrival = arrival
+                self._cmd_made_at = published
+                self._cond.notify_all()
+        if reason or published is None:
+            self.reject(reason)
+            return False
+        # Timing report only: the latency of every first answer, also those that came
+        # after the period (the setpoint in use is judged by its age).
+        self.report.answered(state_ns, arrival - published)
+        return True
 
     def reject(self, reason: str) -> None:
         """Count a command the node refused."""
@@ -423,9 +449,9 @@ class DriverLoop:
             self.report.published(t_pub)
         with self._cond:
             self._published_at[stamp_ns] = t_pub
-            if len(self._published_at) > PUBLISHED_KEPT:
-                for key in sorted(self._published_at)[: PUBLISHED_KEPT // 2]:
-                    del self._published_at[key]
+            self._published_at.move_to_end(stamp_ns)
+            while len(self._published_at) > PUBLISHED_KEPT:
+                self._published_at.popitem(last=False)
         self._publish_sink(stamp_ns, tau_applied)
 
     def _apply(self, tau: FloatArray) -> FloatArray:
@@ -538,50 +564,63 @@ class DriverLoop:
                 self._rearm()
                 self.monitor.reset()
             now = self._clock()
-            tau = self._realtime_period(stamp, now)
+            lateness = now - next_t
+            self.report.period_started(lateness)
+            tau = self._realtime_period(now)
             tau_applied = self._apply(tau)
-            if now - next_t > 10 * period_s:  # far behind (machine stalled): resynchronise
+            if lateness > 10 * period_s:  # far behind (machine stalled): resynchronise
+                self.report.skipped(int(lateness / period_s))
                 next_t = now
             stamp = self._joints.stamp_ns()
             self._publish(stamp, tau_applied)
 
-    def _realtime_period(self, stamp: int, now: float) -> FloatArray:
-        """The deadline and fault rules of one real-time period.
+    def _realtime_period(self, now: float) -> FloatArray:
+        """The age and fault rules of one real-time period (see the module docstring).
 
-        Returns the torque to apply for the period after the state `stamp`, judged at
-        `now`: the newest command, or zeros when a fault is latched or it is too old.
+        Returns the torque to apply for the coming period, judged at `now`: the law on the
+        newest state with the newest setpoint, or zeros before the first command, when
+        the setpoint has expired, or while a fault is latched.
         """
         with self._cond:
-            answered = self._cmd_state_ns == stamp
-            latency = self._cmd_arrival - self._published_at.get(stamp, now) if answered else None
+            have = self._cmd_state_ns >= 0
             setpoint = self._cmd
-            age = now - self._cmd_arrival
-        self._streak = self._streak + 1 if answered else 0
-        if answered and self._first_answer is None:
+            age = now - self._cmd_made_at if have else math.inf
+        fresh = have and not self._rule.expired(age)
+        if have:
+            self.report.setpoint_used(age)
+        self._streak = self._streak + 1 if fresh else 0
+        if fresh and self._first_answer is None:
             self._first_answer = now
         if not self._armed and self._streak >= self.config.arm_after_periods:
             self._armed = True
-            self._log.info(f"loop closed; deadline watch armed after {self._streak} periods")
+            self._log.info(f"loop closed; setpoint-age watch armed after {self._streak} periods")
         elif (
             not self._armed
             and self._first_answer is not None
             and now - self._first_answer > self.config.arm_timeout_s
         ):
-            # Commands arrive but never on time for long: as unsafe as a missed streak.
+            # Setpoints arrive but never stay fresh for long: as unsafe as a dead controller.
             self.fault(
                 FaultCode.LOOP_NEVER_CLOSED,
-                f"control loop never met its deadline for {self.config.arm_after_periods} "
-                f"periods in a row within {self.config.arm_timeout_s:.1f} s of the first command",
+                f"setpoints never stayed fresh for {self.config.arm_after_periods} periods in "
+                f"a row within {self.config.arm_timeout_s:.1f} s of the first command",
             )
-        status = self.monitor.record(latency) if self._armed else DeadlineStatus.OK
-        if status is DeadlineStatus.FAULT:
-            c = self.monitor.counters()
-            self.fault(
-                FaultCode.DEADLINE_STREAK,
-                f"control loop missed {c.consecutive_misses} deadlines in a row "
-                f"({c.late} late, {c.missing} missing of {c.periods})",
-            )
-        if self.latch.active or self._rule.expired(age):
+        if self._armed:
+            status = self.monitor.record(age if have else None)
+            if not fresh:
+                self.fault(
+                    FaultCode.SETPOINT_EXPIRED,
+                    f"setpoint {age * 1e3:.1f} ms old, beyond command_timeout_s "
+                    f"({self.config.command_timeout_s * 1e3:.1f} ms): the controller stopped",
+                )
+            elif status is DeadlineStatus.FAULT:
+                c = self.monitor.counters()
+                self.fault(
+                    FaultCode.DEADLINE_STREAK,
+                    f"setpoint older than deadline_s ({self.monitor.deadline_s * 1e3:.1f} ms) "
+                    f"for {c.consecutive_misses} periods in a row ({c.late} late of {c.periods})",
+                )
+        if self.latch.active or not fresh:
             self.zero_torque_periods += 1
             return self._zeros()
         q, qd = self._joints.state()

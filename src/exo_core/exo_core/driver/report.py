@@ -1,10 +1,12 @@
-"""The joint driver's timing report: what the deadline monitor saw, and what it cannot.
+"""The driver's timing report: what the setpoint-age monitor saw, and the loop's schedule.
 
-ROS-free, with an injected monotonic clock. The monitor counts a command only until the
-next period; the report also keeps the first answer to every state however late (the
-tail the monitor cannot see), the achieved publication intervals (real time), and the
-faults of the window. The window starts at creation and again on `reset` (the driver
-resets it with the monitor, on clear_fault), so its figures and the monitor's agree.
+ROS-free, with an injected monotonic clock. Besides the monitor's figures (the age of
+the setpoint in force at each period once armed), the report keeps the state-to-command
+latency of the first answer to every state, the age of every setpoint used, how late
+each period started against its schedule and the periods skipped after a stall, the
+achieved publication intervals (real time), and the faults of the window. The window
+starts at creation and again on `reset` (the driver resets it with the monitor, on
+clear_fault), so its figures and the monitor's agree.
 """
 
 from __future__ import annotations
@@ -48,6 +50,11 @@ class TimingReport:
         """First answer to each state published, however late (s)."""
         self.intervals = LatencyStats(capacity)
         """Intervals between publications (real time only), s."""
+        self.ages = LatencyStats(capacity)
+        """Age of the setpoint at each use (real time), s."""
+        self.lateness = LatencyStats(capacity)
+        """How late each period started against its schedule (real time), s."""
+        self.skipped_periods = 0
         self.faults: list[dict[str, object]] = []
         self._last_answered_ns = -1
         self._last_pub = 0.0
@@ -63,6 +70,9 @@ class TimingReport:
         self._zero0 = counters.zero_torque_periods
         self.arrivals.clear()
         self.intervals.clear()
+        self.ages.clear()
+        self.lateness.clear()
+        self.skipped_periods = 0
         self.faults.clear()
 
     def answered(self, state_ns: int, latency_s: float) -> None:
@@ -79,6 +89,18 @@ class TimingReport:
         if self._last_pub > 0.0:
             self.intervals.add(t_s - self._last_pub)
         self._last_pub = t_s
+
+    def setpoint_used(self, age_s: float) -> None:
+        """A setpoint `age_s` old was used (or judged) this period."""
+        self.ages.add(max(age_s, 0.0))
+
+    def period_started(self, lateness_s: float) -> None:
+        """A period started `lateness_s` after its schedule."""
+        self.lateness.add(max(lateness_s, 0.0))
+
+    def skipped(self, periods: int) -> None:
+        """The loop gave up `periods` periods to catch up after a stall."""
+        self.skipped_periods += max(periods, 0)
 
     def fault(self, fault: Fault, period: int) -> None:
         """A fault latched in the window, at monitor period `period`."""
@@ -165,6 +187,12 @@ class TimingReport:
             "answered_within_deadline_share": share_below(self.arrivals, monitor.deadline_s, steps),
             "answered_within_safe_share": share_below(self.arrivals, SAFE_LATENCY_S, steps),
             "publish_interval": summary_ms(self.intervals.summary()),
+            # Real time: the age of the setpoint at each use, and the loop's own schedule.
+            "setpoint_age": summary_ms(self.ages.summary()),
+            "period_start_lateness": summary_ms(self.lateness.summary()),
+            "started_within_0_1ms_share": share_below(self.lateness, 1e-4, self.lateness.count),
+            "started_within_0_2ms_share": share_below(self.lateness, 2e-4, self.lateness.count),
+            "skipped_periods": self.skipped_periods,
             "overruns_1_5_period": int(
                 np.count_nonzero(self.intervals.samples_s() > 1.5 * period_s)
             ),

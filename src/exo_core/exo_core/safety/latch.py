@@ -21,9 +21,11 @@ class FaultCode(enum.Enum):
     """Why a driver went to its safe state (the value is published on /diagnostics)."""
 
     DEADLINE_STREAK = "deadline_streak"
-    """Real time: too many control periods in a row without a timely command."""
+    """Real time: too many control periods in a row with a late setpoint."""
+    SETPOINT_EXPIRED = "setpoint_expired"
+    """Real time: the setpoint in force is older than the command timeout."""
     LOOP_NEVER_CLOSED = "loop_never_closed"
-    """Real time: commands arrive, but never on time for long."""
+    """Real time: commands arrive, but never stay fresh for long."""
     INTEGRATION = "integration_failed"
     """The simulation produced a non-finite state."""
     LOOP_DIED = "loop_died"

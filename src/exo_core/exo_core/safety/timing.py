@@ -192,8 +192,11 @@ class DeadlineMonitor:
                 a fault).
             max_miss_ratio: Tolerated fraction of misses over the window, in [0, 1].
             window: Number of recent periods the miss ratio is computed over, positive.
-            deadline_s: Latency bound of an on-time command (s), in (0, period_s];
-                period_s if None. docs/PAPERS.md: up to 0.5 ms at a 1 ms period is safe.
+            deadline_s: Latency bound of an on-time sample (s), positive; period_s if
+                None. A round trip that must close within its period uses at most the
+                period (docs/PAPERS.md: up to 0.5 ms at 1 ms is safe for a torque loop
+                through the graph); the joint driver watches the age of the setpoint it
+                closes its own law on, a few periods.
             latency_capacity: Samples kept by :attr:`latency`; ``window`` if None.
 
         Raises:
@@ -215,8 +218,8 @@ class DeadlineMonitor:
         if isinstance(window, bool) or not isinstance(window, int) or window < 1:
             raise ConfigError(f"window must be a positive integer, got {window!r}")
         deadline = period_s if deadline_s is None else deadline_s
-        if not (math.isfinite(deadline) and 0.0 < deadline <= period_s):
-            raise ConfigError(f"deadline_s must be in (0, period_s={period_s}], got {deadline_s}")
+        if not (math.isfinite(deadline) and deadline > 0.0):
+            raise ConfigError(f"deadline_s must be positive and finite, got {deadline_s}")
         self._period_s = period_s
         self._deadline_s = deadline
         self._max_streak = max_consecutive_misses
