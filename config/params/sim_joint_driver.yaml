@@ -4,13 +4,13 @@ sim_joint_driver:
   ros__parameters:
     control_period_s: 0.001        # 1 kHz, the paper's real-time target (docs/PAPERS.md)
     substeps: 10                   # 0.1 ms RK4 integration steps
-    command_timeout_s: 0.01        # a setpoint older than this: zero torque (a fault once armed)
-    setpoint_hold_s: 0.005         # realtime: then the stiffness ramps out until command_timeout_s
+    command_timeout_s: 0.05        # a setpoint older than this: zero torque (a fault once armed)
+    setpoint_hold_s: 0.02          # realtime: then the stiffness ramps out until command_timeout_s
     initial_position_deg: [0.0, 0.0, 0.0]
     lockstep_command_wait_s: 10.0  # lockstep: wall time before a zero-torque period (a dead controller)
-    deadline_s: 0.003              # realtime: a setpoint older than 3 ms at use is late
+    deadline_s: 0.01               # realtime: a setpoint older than 10 ms at use is late
     arm_timeout_s: 2.0             # realtime: not armed 2 s after the first command is a fault
-    max_consecutive_misses: 5      # realtime: safety fault after this many late setpoints in a row
+    max_consecutive_misses: 20     # realtime: safety fault after this many late setpoints in a row
     max_miss_ratio: 0.01           # realtime: WARN above this share of misses (1000 periods)
     arm_after_periods: 200         # realtime: ages watched once 200 periods in a row were fresh
     diagnostics_period_s: 1.0

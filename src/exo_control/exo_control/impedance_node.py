@@ -61,6 +61,8 @@ class ImpedanceControllerNode(Node):
         if mode not in ("lockstep", "realtime"):
             raise ConfigError(f"control_mode must be lockstep or realtime, not {mode!r}")
         self.lockstep = mode == "lockstep"
+        self.decimation = int(p("realtime_state_decimation").value)
+        self._skipped_states = 0
         robot_file = str(p("robot_file").value)
         if not robot_file:
             raise ConfigError("parameter robot_file is required")
@@ -228,6 +230,13 @@ class ImpedanceControllerNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         self._last_state_wall = time.monotonic()
+        if not self.lockstep:
+            # Real time: the driver closes the law on every state; a setpoint every N is
+            # enough, and leaves the CPU to the driver's loop.
+            self._skipped_states += 1
+            if self._skipped_states < self.decimation:
+                return
+            self._skipped_states = 0
         if self.lockstep and self._ref_in_step(msg):
             self._pending = (msg, self._last_state_wall)
             return

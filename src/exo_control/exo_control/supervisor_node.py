@@ -50,6 +50,9 @@ class TrajectorySupervisorNode(Node):
         mode = str(p("control_mode").value)
         if mode not in ("lockstep", "realtime"):
             raise ConfigError(f"control_mode must be lockstep or realtime, not {mode!r}")
+        self.lockstep = mode == "lockstep"
+        self.decimation = int(p("realtime_state_decimation").value)
+        self._skipped_states = 0
         robot_file = str(p("robot_file").value)
         if not robot_file:
             raise ConfigError("parameter robot_file is required")
@@ -104,6 +107,13 @@ class TrajectorySupervisorNode(Node):
     # -- joint states: one reference each -------------------------------------------------
 
     def _on_state(self, msg: JointState) -> None:
+        if not self.lockstep:
+            # Real time: a reference every N states is enough (the controller computes on
+            # every Nth state too, and the driver closes the law on every one).
+            self._skipped_states += 1
+            if self._skipped_states < self.decimation:
+                return
+            self._skipped_states = 0
         stamp_ns = ros_util.stamp_ns(msg.header.stamp)
         q = self._positions(msg)
         try:

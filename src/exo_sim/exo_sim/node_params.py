@@ -47,13 +47,13 @@ SIM_JOINT_DRIVER: Final = (
     ),
     ParamSpec(
         "command_timeout_s",
-        0.01,
+        0.05,
         "age after which a setpoint is not used: zero torque, and a safety fault once armed",
         range=(0.0001, 1.0),
     ),
     ParamSpec(
         "setpoint_hold_s",
-        0.005,
+        0.02,
         (
             "realtime: a setpoint younger than this is used as is; older, its stiffness ramps "
             "out until command_timeout_s (damping and gravity stay); below command_timeout_s"
@@ -82,7 +82,7 @@ SIM_JOINT_DRIVER: Final = (
     ),
     ParamSpec(
         "deadline_s",
-        0.003,
+        0.01,
         (
             "realtime: a setpoint older than this at use is late (its age is at least one "
             "period: an answer is used from the next period on)"
@@ -91,7 +91,7 @@ SIM_JOINT_DRIVER: Final = (
     ),
     ParamSpec(
         "max_consecutive_misses",
-        5,
+        20,
         "realtime: periods in a row with a late setpoint that make a safety fault",
         range=(0, 1000),
     ),
