@@ -33,7 +33,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys.store import Typestore  # noqa: E402
 
 from exo_control.analysis.bag_reader import build_layout, exo_typestore  # noqa: E402
-from exo_control.analyze import run_analysis  # noqa: E402
+from exo_control.analysis.cli import run_analysis  # noqa: E402
 
 JOINTS = ["hip", "knee", "ankle"]
 STEP_S = 3.0

@@ -8,7 +8,7 @@
                                 [--switch-interval S] [--latch] [--scenario walk|hold]
                                 [--domain-id 171] [--name NAME]
 
-Brings the graph up in `realtime` mode through `exo_control.bringup` on the loopback DDS
+Brings the graph up in `realtime` mode through `exo_control.bringup.run` on the loopback DDS
 profile: graph `sim` (three processes), `sim_composed` with --composed (one process,
 `ros2 run exo_sim composed_loop`), or with --composed-pair driver + controller in one
 process and the supervisor in its own. It lets the graph settle, clears a start-up fault,
@@ -163,7 +163,7 @@ def _production_streak_limit() -> int:
     """max_consecutive_misses of config/params/sim_joint_driver.yaml (the production rule)."""
     import yaml
 
-    from exo_control import dds_env
+    from exo_control.bringup import dds_env
 
     path = dds_env.config_dir() / "params" / "sim_joint_driver.yaml"
     params = yaml.safe_load(path.read_text())[DRIVER]["ros__parameters"]
@@ -207,7 +207,7 @@ class Bench:
     """One benchmark run: bring-up, window, report, shutdown."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        from exo_control.bringup import Bringup, RunOptions, default_run_dir
+        from exo_control.bringup.run import Bringup, RunOptions, default_run_dir
 
         self.args = args
         self.layout = layout_for(args)
@@ -275,7 +275,7 @@ class Bench:
         """graphs/sim_composed.yaml with the supervisor in its own process (run dir)."""
         import yaml
 
-        from exo_control import dds_env
+        from exo_control.bringup import dds_env
 
         base = yaml.safe_load((dds_env.config_dir() / "graphs" / "sim.yaml").read_text())
         by_name = {n["name"]: n for n in base["nodes"]}
@@ -320,8 +320,8 @@ class Bench:
                 self.diag_count += 1
 
     def _call(self, client: Any, what: str, timeout_s: float = 10.0) -> Any:
+        from exo_control.bringup.process_group import wait_until
         from exo_control.errors import BringupError
-        from exo_control.process_group import wait_until
 
         wait_until(client.service_is_ready, timeout_s, f"service {what}", self.probe.spin)
         future = client.call_async(self.Trigger.Request())
@@ -346,7 +346,7 @@ class Bench:
         """Wait for a driver diagnostic below ERROR published after now."""
         from diagnostic_msgs.msg import DiagnosticStatus
 
-        from exo_control.process_group import wait_until
+        from exo_control.bringup.process_group import wait_until
 
         seen = self.diag_count
 
@@ -425,7 +425,7 @@ class Bench:
         return error, faults
 
     def run(self) -> dict[str, Any]:
-        from exo_control.bringup import resolve_config_path
+        from exo_control.bringup.run import resolve_config_path
 
         args = self.args
         scenario_file = None

@@ -36,9 +36,9 @@ sys.path.insert(0, str(ROOT / "src" / "exo_control"))
 import yaml  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 
-from exo_control import dds_env  # noqa: E402
-from exo_control.process_group import NodeSpec, ProcessGroup, wait_until  # noqa: E402
-from exo_control.recording import SUMMARY_FILE  # noqa: E402
+from exo_control.bringup import dds_env  # noqa: E402
+from exo_control.bringup.process_group import NodeSpec, ProcessGroup, wait_until  # noqa: E402
+from exo_control.recording.recorder import SUMMARY_FILE  # noqa: E402
 
 TOPICS = {
     "/exo/joint_states": "sensor_msgs/msg/JointState",

@@ -32,9 +32,9 @@ sys.path.insert(0, str(ROOT / "src" / "exo_control"))
 
 import yaml  # noqa: E402
 
-from exo_control.bringup import Bringup, RunOptions  # noqa: E402
-from exo_control.process_group import wait_until  # noqa: E402
-from exo_control.recording import SUMMARY_FILE  # noqa: E402
+from exo_control.bringup.process_group import wait_until  # noqa: E402
+from exo_control.bringup.run import Bringup, RunOptions  # noqa: E402
+from exo_control.recording.recorder import SUMMARY_FILE  # noqa: E402
 from exo_core.interfaces import Mode  # noqa: E402
 
 #: A process that keeps one core busy (pure Python, no I/O), at normal priority.

@@ -21,7 +21,7 @@ LOCK_DIR = Path(os.environ.get("EXO_TEST_LOCK_DIR", "/tmp"))
 
 def _claim_domain_id() -> tuple[int, Any]:
     """A ROS_DOMAIN_ID no other test run on this machine holds (a flock per id)."""
-    from exo_control.dds_env import TEST_DOMAIN_RANGE
+    from exo_control.bringup.dds_env import TEST_DOMAIN_RANGE
 
     forced = os.environ.get("EXO_TEST_DOMAIN_ID")
     ids = list(TEST_DOMAIN_RANGE)
@@ -52,7 +52,7 @@ def ros_env(ros_domain: int, tmp_path_factory: pytest.TempPathFactory) -> dict[s
 
     The test process itself gets the same settings before rclpy is initialised.
     """
-    from exo_control import dds_env
+    from exo_control.bringup import dds_env
 
     install = ROOT / "ros_ws" / "install"
     if not (install / "setup.bash").is_file():
@@ -80,7 +80,7 @@ def rclpy_context(ros_env: dict[str, str]) -> Iterator[None]:
 @pytest.fixture()
 def probe(rclpy_context: None) -> Iterator[Any]:
     """A graph probe node (the bringup's), destroyed after the test."""
-    from exo_control.bringup import GraphProbe
+    from exo_control.bringup.run import GraphProbe
 
     p = GraphProbe(name=f"test_probe_{os.getpid()}")
     yield p
@@ -90,7 +90,7 @@ def probe(rclpy_context: None) -> Iterator[Any]:
 @pytest.fixture()
 def group(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Any]:
     """A process group whose nodes are stopped (and exit codes kept) after the test."""
-    from exo_control.process_group import ProcessGroup
+    from exo_control.bringup.process_group import ProcessGroup
 
     g = ProcessGroup(ros_env, log_dir=tmp_path / "logs", sigint_timeout_s=5.0)
     yield g

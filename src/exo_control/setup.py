@@ -35,11 +35,11 @@ setup(
         "console_scripts": [
             "trajectory_supervisor = exo_control.supervisor_node:main",
             "impedance_controller = exo_control.impedance_node:main",
-            "bringup = exo_control.bringup:main",
-            "bag_recorder = exo_control.bag_recorder:main",
-            "bag_replay = exo_control.bag_replay:main",
-            "bag_recover = exo_control.bag_recover:main",
-            "analyze = exo_control.analyze:main",
+            "bringup = exo_control.bringup.run:main",
+            "bag_recorder = exo_control.recording.recorder_node:main",
+            "bag_replay = exo_control.recording.replay_node:main",
+            "bag_recover = exo_control.recording.recover:main",
+            "analyze = exo_control.analysis.cli:main",
         ],
     },
 )

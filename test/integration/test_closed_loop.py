@@ -21,7 +21,7 @@ def read_loop(bag: Path) -> dict[str, dict[int, Any]]:
     """Joint states, references and commands of a bag, keyed by the state stamp (ns)."""
     from rosbags.rosbag2 import Reader
 
-    from exo_control.typestore import exo_typestore
+    from exo_control.recording.typestore import exo_typestore
 
     store = exo_typestore()
     out: dict[str, dict[int, Any]] = {
@@ -52,7 +52,7 @@ def _ns(stamp: Any) -> int:
 def paper_run(
     ros_env: dict[str, str], rclpy_context: None, tmp_path_factory: pytest.TempPathFactory
 ) -> dict[str, Any]:
-    from exo_control.bringup import Bringup, RunOptions
+    from exo_control.bringup.run import Bringup, RunOptions
 
     run_dir = tmp_path_factory.mktemp("paper_step")
     options = RunOptions(

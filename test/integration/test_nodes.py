@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from exo_control.process_group import NodeSpec, wait_until
+from exo_control.bringup.process_group import NodeSpec, wait_until
 
 from .sockets import non_loopback, process_sockets
 

@@ -20,9 +20,9 @@ import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.typesys.store import Typestore
 
-from exo_control.bag_recover import McapMessage, McapScan, needs_recovery, recover_bag
-from exo_control.process_group import BringupError, ManagedProcess, NodeSpec, wait_until
-from exo_control.recording import SUMMARY_FILE, BagSet, RecorderConfig, header_stamp_ns
+from exo_control.bringup.process_group import BringupError, ManagedProcess, NodeSpec, wait_until
+from exo_control.recording.recorder import SUMMARY_FILE, BagSet, RecorderConfig, header_stamp_ns
+from exo_control.recording.recover import McapMessage, McapScan, needs_recovery, recover_bag
 
 pytestmark = pytest.mark.integration
 
@@ -33,7 +33,7 @@ PERIOD_NS = 1_000_000
 
 @pytest.fixture(scope="module")
 def store(ros_env: dict[str, str]) -> Typestore:
-    from exo_control.typestore import exo_typestore
+    from exo_control.recording.typestore import exo_typestore
 
     return exo_typestore()
 

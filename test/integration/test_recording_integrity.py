@@ -32,7 +32,7 @@ def _pid(bringup: Any, name: str) -> int:
 
 def _walk(ros_env: dict[str, str], run_dir: Path, stall_s: float) -> dict[str, Any]:
     """A short lockstep WALK; the recorder is stopped for `stall_s` once the walk runs."""
-    from exo_control.bringup import Bringup, RunOptions
+    from exo_control.bringup.run import Bringup, RunOptions
 
     options = RunOptions(
         scenario="walk",

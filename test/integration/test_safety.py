@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from exo_control.process_group import wait_until
+from exo_control.bringup.process_group import wait_until
 from exo_core import interfaces
 from exo_core.safety.latch import FaultCode
 

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from exo_control.process_group import wait_until
+from exo_control.bringup.process_group import wait_until
 
 from .test_closed_loop import read_loop
 from .test_nodes import NODES, ROBOT
@@ -76,7 +76,7 @@ def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
 def walk_run(
     ros_env: dict[str, str], rclpy_context: None, tmp_path_factory: pytest.TempPathFactory
 ) -> dict[str, Any]:
-    from exo_control.bringup import Bringup, RunOptions
+    from exo_control.bringup.run import Bringup, RunOptions
 
     options = RunOptions(
         robot="sle_paper",

@@ -20,7 +20,7 @@ from rosbags.typesys.store import Typestore
 
 from exo_control.analysis import bag_reader, bag_topics, mcap_chunks
 from exo_control.analysis.bag_reader import exo_typestore, read_topics
-from exo_control.analyze import main
+from exo_control.analysis.cli import main
 from exo_control.errors import AnalysisError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -595,7 +595,7 @@ class _Stream:
 
 
 def test_progress_bar_on_terminal_and_pipe() -> None:
-    from exo_control.analyze import ProgressBar
+    from exo_control.analysis.cli import ProgressBar
 
     pipe = _Stream(tty=False)
     bar = ProgressBar(pipe, min_total=10)  # type: ignore[arg-type]

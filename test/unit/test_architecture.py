@@ -36,8 +36,8 @@ ROS_SHELLS = frozenset(
         "exo_core.ros.util",
         "exo_control.impedance_node",
         "exo_control.supervisor_node",
-        "exo_control.bag_recorder",
-        "exo_control.bag_replay",
+        "exo_control.recording.recorder_node",
+        "exo_control.recording.replay_node",
         "exo_sim.sim_joint_driver_node",
         "exo_sim.composed_loop",
     }

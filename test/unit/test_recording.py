@@ -17,9 +17,8 @@ import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.typesys.store import Typestore
 
-from exo_control import bag_recover
-from exo_control.bag_recover import needs_recovery, recover, recover_bag
-from exo_control.recording import (
+from exo_control.recording import recover as bag_recover
+from exo_control.recording.recorder import (
     COMPLETE_KEY,
     SUMMARY_FILE,
     BagSet,
@@ -32,8 +31,9 @@ from exo_control.recording import (
     header_stamp_ns,
     is_stamped,
 )
-from exo_control.replay import BagSource, Scheduled, play, schedule
-from exo_control.typestore import exo_typestore
+from exo_control.recording.recover import needs_recovery, recover, recover_bag
+from exo_control.recording.replay import BagSource, Scheduled, play, schedule
+from exo_control.recording.typestore import exo_typestore
 from exo_core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -21,7 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from exo_control import dds_env
+from exo_control.bringup import dds_env
 from exo_control.errors import ControlError
 from exo_control.node_params import TRAJECTORY_SUPERVISOR
 from exo_control.supervisor import Supervisor, SupervisorConfig

@@ -3,7 +3,7 @@
 ROS-free: nothing here imports rclpy. ``bag_reader`` turns a bag into the typed series
 of ``series``; ``metrics`` gathers the typed results of the ``sections`` (one module per
 section, figures on numpy arrays) under the thresholds of ``config``; ``plots`` draws
-PNGs; ``report`` writes ``metrics.json`` and ``report.md``. The CLI is ``exo_control.analyze``.
+PNGs; ``report`` writes ``metrics.json`` and ``report.md``. The CLI is ``exo_control.analysis.cli``.
 """
 
 from exo_control.analysis.bag_reader import (

@@ -25,10 +25,10 @@ import numpy as np
 import yaml
 
 from exo_control.analysis.series import ExoBagData
-from exo_control.recording import COMPLETE_KEY, METADATA_FILE, SUMMARY_FILE, count_problems
+from exo_control.recording.recorder import COMPLETE_KEY, METADATA_FILE, SUMMARY_FILE, count_problems
 from exo_core import interfaces
 
-#: The bringup's file of publisher counts (exo_control.bringup.PUBLISHER_COUNTS_FILE).
+#: The bringup's file of publisher counts (exo_control.bringup.run.PUBLISHER_COUNTS_FILE).
 PUBLISHER_COUNTS_FILE = "publisher_counts.yaml"
 #: Problems listed by name in report.md (metrics.json has them all).
 MAX_LISTED = 20

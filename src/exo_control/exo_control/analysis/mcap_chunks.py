@@ -3,7 +3,7 @@
 `read_index` reads an MCAP file's summary (`mcap.reader.make_reader(...).get_summary()`);
 `chunk_messages` then reads each chunk record at the offset its chunk index gives, with
 `mcap.stream_reader.StreamReader`, checks and decompresses it (`chunk_data`, also used by
-`exo_control.bag_recover`), walks its records with one `struct` call each and cuts the
+`exo_control.recording.recover`), walks its records with one `struct` call each and cuts the
 message data out with numpy: one array per chunk, channel and message length, no Python
 object per message. (`StreamReader` makes one per record: 8.4 s of CPU for the 1.8M
 messages of bench/analysis_throughput.py's 10-minute bag, whose whole read and decode

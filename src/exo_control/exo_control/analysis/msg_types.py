@@ -3,7 +3,7 @@
 Invariants:
 
 * `exo_typestore` is the ROS 2 Jazzy typestore with exo_msgs registered from their
-  ``.msg`` files (`exo_control.typestore`); a missing or unparsable directory raises
+  ``.msg`` files (`exo_control.recording.typestore`); a missing or unparsable directory raises
   `AnalysisError`.
 * `store_for_connection` decodes a connection with the definition it was recorded with:
   the given store when it knows the type with the recorded RIHS01 hash (or the bag
@@ -21,15 +21,15 @@ from rosbags.interfaces import Connection
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from exo_control import typestore
 from exo_control.errors import AnalysisError
+from exo_control.recording import typestore
 from exo_core.errors import ConfigError
 
 find_msg_dirs = typestore.find_msg_dirs
 
 
 def exo_typestore(msg_dirs: Sequence[Path | str] | None = None) -> Typestore:
-    """The ROS 2 Jazzy typestore with exo_msgs registered (`exo_control.typestore`).
+    """The ROS 2 Jazzy typestore with exo_msgs registered (`exo_control.recording.typestore`).
 
     Raises:
         AnalysisError: No directory with exo_msgs ``.msg`` files, or one that does not parse.

@@ -8,7 +8,7 @@ adapted again when a publisher that does not fit appears. The serialized bytes a
 handed, with each message's publication sequence number, to a writer thread through a
 bounded queue (the intake never waits on the disk; a full queue is counted and holds
 the intake back), which writes them unchanged, with the message definitions, into an
-MCAP (default) or sqlite3 bag (`exo_control.recording.BagSet`).
+MCAP (default) or sqlite3 bag (`exo_control.recording.recorder.BagSet`).
 
 Every `flush_period_s` the pending data is handed to the OS and a snapshot metadata.yaml
 is written, so a SIGKILL loses at most that much; `bag_recover` makes such a bag whole.
@@ -55,8 +55,8 @@ from rosbags.interfaces import (
 from std_srvs.srv import Trigger
 
 from exo_control.node_params import BAG_RECORDER
-from exo_control.recording import BagSet, RecorderConfig, RecorderError
-from exo_control.typestore import exo_typestore
+from exo_control.recording.recorder import BagSet, RecorderConfig, RecorderError
+from exo_control.recording.typestore import exo_typestore
 from exo_core import interfaces
 from exo_core.errors import ConfigError
 from exo_core.interfaces import GRAPH_TOPICS, Delivery

@@ -291,13 +291,13 @@ def recover_if_needed(bag: Path, *, quiet: bool = False) -> Path:
     """Recover a bag whose recording was killed before analysing it.
 
     A bag without an MCAP footer or with the recorder's snapshot metadata is rewritten
-    into ``<bag>_recovered`` (`exo_control.bag_recover`); others are used as they are.
+    into ``<bag>_recovered`` (`exo_control.recording.recover`); others are used as they are.
 
     Raises:
         AnalysisError: The bag needs recovery and it failed.
     """
-    from exo_control.bag_recover import needs_recovery, recover_bag
-    from exo_control.recording import RecorderError
+    from exo_control.recording.recorder import RecorderError
+    from exo_control.recording.recover import needs_recovery, recover_bag
 
     try:
         if not Path(bag).exists() or not needs_recovery(bag):

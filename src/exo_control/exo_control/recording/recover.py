@@ -46,7 +46,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from exo_control.analysis.mcap_chunks import ChunkError, chunk_data
-from exo_control.recording import (
+from exo_control.recording.recorder import (
     COMPLETE_KEY,
     METADATA_FILE,
     RecorderError,

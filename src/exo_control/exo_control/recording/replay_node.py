@@ -2,7 +2,7 @@
 
 Each message goes out as the exact CDR bytes in the bag (rclpy publishes raw bytes),
 when it is due: its receive time in the bag, counted from the bag's start plus
-`start_offset_s`, divided by `rate` (`exo_control.replay`). A recorded footplate stream
+`start_offset_s`, divided by `rate` (`exo_control.recording.replay`). A recorded footplate stream
 can so be fed into the gait-phase detector, or a recorded run into the controller in
 open loop. With `publish_clock` a rosgraph_msgs/Clock carrying the bag time of each
 message is published just before it (the bag's own /clock, if any, is then not
@@ -37,7 +37,7 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
 from exo_control.node_params import BAG_REPLAY
-from exo_control.replay import (
+from exo_control.recording.replay import (
     BagSource,
     PlayStats,
     RawMessage,

@@ -14,7 +14,7 @@ closes the pending chunk, hands the file's buffer to the kernel (an MCAP file) o
 commits (sqlite3) through `flush_storage` (rosbags' writer has no public flush: the one
 use of its storage classes), and rewrites a snapshot `metadata.yaml` marked incomplete
 (`custom_data: {exo_recorder.complete: 'false'}`). A killed recording thus loses at most
-one flush period, and `exo_control.bag_recover.recover_bag` rewrites what reached the
+one flush period, and `exo_control.recording.recover.recover_bag` rewrites what reached the
 disk as a complete bag.
 
 Continuity. Each message comes with its publisher's sequence number (DDS numbers every

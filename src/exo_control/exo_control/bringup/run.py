@@ -35,8 +35,8 @@ from typing import Any
 
 import yaml
 
-from exo_control import dds_env
-from exo_control.process_group import BringupError, NodeSpec, ProcessGroup, wait_until
+from exo_control.bringup import dds_env
+from exo_control.bringup.process_group import BringupError, NodeSpec, ProcessGroup, wait_until
 from exo_core import interfaces
 from exo_core.errors import ConfigError
 from exo_core.interfaces import Mode
@@ -560,7 +560,7 @@ class Bringup:
         Writes `publisher_counts.yaml` into the bag directory and returns one line per
         problem (empty: complete, from the first sample).
         """
-        from exo_control.recording import SUMMARY_FILE, count_problems
+        from exo_control.recording.recorder import SUMMARY_FILE, count_problems
 
         assert self.bag_path is not None
         summary_path = self.bag_path / SUMMARY_FILE
@@ -780,7 +780,7 @@ def run(options: RunOptions) -> int:
         if not bringup.recording_problems and bringup.released:
             print("[bringup] recording complete: every published message is in the bag", flush=True)
     if status == 0 and options.analyze and bringup.bag_path is not None and options.run_dir:
-        from exo_control import analyze
+        from exo_control.analysis import cli as analyze
 
         report = options.run_dir / "report"
         status = analyze.main([str(bringup.bag_path), "-o", str(report)])

@@ -38,7 +38,7 @@ def find_msg_dirs(repo_root: Path | None = None) -> list[Path]:
         base = Path(prefix)
         candidates.append(base / "share" / EXO_MSGS_PACKAGE / "msg")
         candidates.extend(sorted(base.glob(f"*/share/{EXO_MSGS_PACKAGE}/msg")))
-    root = repo_root if repo_root is not None else Path(__file__).resolve().parents[3]
+    root = repo_root if repo_root is not None else Path(__file__).resolve().parents[4]
     candidates.append(root / "src" / EXO_MSGS_PACKAGE / "msg")
     found: list[Path] = []
     for cand in candidates:
