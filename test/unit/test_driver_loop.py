@@ -449,3 +449,43 @@ def test_realtime_setpoint_stiffness_ramps_out_with_age() -> None:
 def test_bad_limits_and_age_rules_are_refused(change: dict[str, Any]) -> None:
     with pytest.raises(ConfigError):
         config(**change)
+
+
+def test_clearing_a_fault_of_a_dead_loop_faults_again_and_never_looks_healthy() -> None:
+    """clear_fault with the controller gone: zero torque, WARN, then LOOP_NEVER_CLOSED."""
+    clock = FakeClock()
+    cfg = realtime(command_timeout_s=0.05, max_consecutive_misses=1000, arm_timeout_s=0.2)
+    holder: list[DriverLoop] = []
+    cleared_at: list[float] = []
+    answered = [0]
+
+    def answer_ten_then_die(stamp_ns: int, _tau: FloatArray) -> None:
+        if answered[0] < 10:  # the controller answers ten states, then is gone
+            answered[0] += 1
+            holder[0].submit(JointSetpoint.torque(np.ones(N), N), stamp_ns)
+
+    class ClearingJoints(Joints):
+        """Clears the first expiry fault at once, as an operator would."""
+
+        def apply(self, tau_nm: FloatArray) -> FloatArray:
+            loop = holder[0]
+            fault = loop.latch.fault
+            if fault is not None and fault.code is FaultCode.SETPOINT_EXPIRED and not cleared_at:
+                assert loop.clear_fault() is not None
+                cleared_at.append(clock.t)
+                assert loop.health().level is DiagnosticLevel.WARN  # not "running"
+            return super().apply(tau_nm)
+
+    joints = ClearingJoints(600, clock)
+    loop = DriverLoop(
+        cfg, joints, answer_ten_then_die, Log(), clock=clock, sleep_until=clock.sleep_until
+    )
+    holder.append(loop)
+    joints.loop = loop
+    loop.run()
+    assert cleared_at, "the dead loop's setpoint expired"
+    fault = loop.latch.fault
+    assert fault is not None and fault.code is FaultCode.LOOP_NEVER_CLOSED
+    assert fault.at_s == pytest.approx(cleared_at[0] + 0.2, abs=0.003)
+    assert loop.health().level is DiagnosticLevel.ERROR
+    assert all(not tau.any() for tau in joints.applied[70:])

@@ -333,10 +333,11 @@ class DriverLoop:
     def clear_fault(self) -> Fault | None:
         """Clear the latched fault; return it (None if there was none).
 
-        The deadline watch re-arms (after the next answered streak) and the report starts
-        a new window with the monitor.
+        The watch re-arms after the next streak of fresh setpoints, and must do so within
+        arm_timeout_s of the clear (else LOOP_NEVER_CLOSED latches: a clear never turns a
+        dead loop into a healthy-looking one); the report starts a new window.
         """
-        self._rearm()
+        self._rearm(arm_by=self._clock())
         self.monitor.reset()
         self.report.reset(self.counters())
         return self.latch.clear()
@@ -385,14 +386,10 @@ class DriverLoop:
         c = self.monitor.counters()
         if self.missing or self.rejected or c.window_miss_ratio > 0:
             return Health(DiagnosticLevel.WARN, "commands missing, late or rejected")
-        if not self.config.lockstep and c.periods == 0 and self.report.arrivals.count > 0:
-            # The monitor arms once the loop has closed, so a loop that never answers in
-            # time is not watched at all (docs/LOOP_TIMING.md).
-            return Health(
-                DiagnosticLevel.WARN,
-                f"deadline monitor not armed: {self.report.arrivals.count} commands "
-                "arrived, none within its period",
-            )
+        if not self.config.lockstep and not self._fresh:
+            return Health(DiagnosticLevel.WARN, "no fresh setpoint: zero torque")
+        if not self.config.lockstep and not self._armed:
+            return Health(DiagnosticLevel.WARN, "setpoint-age watch not armed yet")
         return Health(DiagnosticLevel.OK, "running")
 
     def diagnostic_values(self) -> dict[str, object]:
@@ -478,11 +475,17 @@ class DriverLoop:
                 self._cond.wait(self.config.republish_s)
         return not self._stop.is_set()
 
-    def _rearm(self) -> None:
-        """Start watching deadlines afresh: armed after the next answered streak."""
+    def _rearm(self, *, arm_by: float | None = None) -> None:
+        """Start watching afresh: armed after the next streak of fresh setpoints.
+
+        `arm_by`: the arming timeout runs from this time (clear_fault: a loop whose
+        controller is gone faults again instead of idling at zero torque, looking fine);
+        None lets it run from the first fresh setpoint (start-up).
+        """
         self._armed = False
-        self._streak = 0  # periods answered in a row before the watch is armed
-        self._first_answer: float | None = None
+        self._streak = 0  # periods with a fresh setpoint in a row before the watch arms
+        self._first_answer: float | None = arm_by
+        self._fresh = False  # the last real-time period had a fresh setpoint
 
     # lockstep
 
@@ -586,6 +589,7 @@ class DriverLoop:
             setpoint = self._cmd
             age = now - self._cmd_made_at if have else math.inf
         fresh = have and not self._rule.expired(age)
+        self._fresh = fresh
         if have:
             self.report.setpoint_used(age)
         self._streak = self._streak + 1 if fresh else 0
@@ -603,7 +607,8 @@ class DriverLoop:
             self.fault(
                 FaultCode.LOOP_NEVER_CLOSED,
                 f"setpoints never stayed fresh for {self.config.arm_after_periods} periods in "
-                f"a row within {self.config.arm_timeout_s:.1f} s of the first command",
+                f"a row within {self.config.arm_timeout_s:.1f} s of the first command (or of "
+                "the last clear_fault)",
             )
         if self._armed:
             status = self.monitor.record(age if have else None)
