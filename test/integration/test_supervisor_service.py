@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ pytestmark = pytest.mark.integration
 IDLE, HOLD, STEP_TEST, WALK, FAULT = range(5)
 
 
-def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
+def test_set_mode_follows_the_transition_table(group: Any, probe: Any, tmp_path: Path) -> None:
     from sensor_msgs.msg import JointState
 
     from exo_core.ros import util as ros_util
@@ -67,6 +68,14 @@ def test_set_mode_follows_the_transition_table(group: Any, probe: Any) -> None:
     assert list(ref.name) == ["hip", "knee", "ankle"]
     assert ref.position == pytest.approx([0.1, -0.2, 0.05])
     assert not probe.call_set_mode(STEP_TEST, "no_such_scenario").success
+    # Hostile scenario strings: refused with a reason, the supervisor stays up.
+    not_utf8 = tmp_path / "latin1.yaml"
+    not_utf8.write_bytes(b"name: \xe9tape\nsteps: []\n")
+    for hostile in ("bad\x00name", "x" * 5000, str(not_utf8), str(tmp_path)):
+        answer = probe.call_set_mode(STEP_TEST, hostile)
+        assert not answer.success and answer.message, hostile[:40]
+        assert answer.current_mode == HOLD
+        group.check_alive()
     assert probe.call_set_mode(FAULT).current_mode == FAULT
     assert not probe.call_set_mode(HOLD).success  # FAULT is left only to IDLE
     assert probe.call_set_mode(IDLE).current_mode == IDLE

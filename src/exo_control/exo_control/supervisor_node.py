@@ -222,17 +222,29 @@ class TrajectorySupervisorNode(Node):
         return res
 
     def _scenario(self, value: str) -> Scenario:
-        path = Path(value)
-        if not path.is_file():
-            for candidate in (self.scenarios_dir / value, self.scenarios_dir / f"{value}.yaml"):
-                if candidate.is_file():
-                    path = candidate
-                    break
-            else:
-                raise ConfigError(
-                    f"no scenario '{value}' (a file, or a name in {self.scenarios_dir})"
-                )
-        return load_scenario(path)
+        """The scenario a service request names: a file, or a name in scenarios_dir.
+
+        Raises:
+            ConfigError: for anything a caller can send (a name the file system refuses,
+                with a NUL byte or too long, a file that is not UTF-8 YAML, bad content).
+        """
+        try:
+            path = Path(value)
+            if not path.is_file():
+                for candidate in (
+                    self.scenarios_dir / value,
+                    self.scenarios_dir / f"{value}.yaml",
+                ):
+                    if candidate.is_file():
+                        path = candidate
+                        break
+                else:
+                    raise ConfigError(
+                        f"no scenario {value[:200]!r} (a file, or a name in {self.scenarios_dir})"
+                    )
+            return load_scenario(path)
+        except (OSError, ValueError) as exc:  # UnicodeDecodeError is a ValueError
+            raise ConfigError(f"cannot use scenario {value[:200]!r}: {exc}") from None
 
     def _diagnose(self) -> None:
         snap = self.supervisor.snapshot()
