@@ -19,7 +19,8 @@ nodes:
     params: [params/trajectory_supervisor.yaml]
     inputs: [robot_file, control_mode]
     publishes: [/exo/joint_reference, /exo/supervisor_state]
-    subscribes: [/exo/joint_states]
+    # Its joint states come from /exo/joint_states in lockstep and from
+    # /exo/joint_states/control in realtime, so they are not listed here.
     services: [/exo/set_mode]
   - name: impedance_controller
     package: exo_control
@@ -27,4 +28,4 @@ nodes:
     params: [params/impedance_controller.yaml]
     inputs: [robot_file, control_mode]
     publishes: [/exo/joint_torque_command]
-    subscribes: [/exo/joint_states, /exo/joint_reference]
+    subscribes: [/exo/joint_reference]  # joint states: as the supervisor's

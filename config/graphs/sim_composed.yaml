@@ -15,6 +15,7 @@ nodes:
     gated: true
     publishes: [/exo/joint_states, /exo/joint_reference, /exo/supervisor_state,
                 /exo/joint_torque_command]
-    subscribes: [/exo/joint_states, /exo/joint_reference, /exo/joint_torque_command]
+    # joint states: /exo/joint_states (lockstep) or /exo/joint_states/control (realtime)
+    subscribes: [/exo/joint_reference, /exo/joint_torque_command]
     services: [/exo/set_mode, /exo/driver/reset, /exo/driver/clear_fault,
                /exo/driver/gate]

@@ -61,8 +61,6 @@ class ImpedanceControllerNode(Node):
         if mode not in ("lockstep", "realtime"):
             raise ConfigError(f"control_mode must be lockstep or realtime, not {mode!r}")
         self.lockstep = mode == "lockstep"
-        self.decimation = int(p("realtime_state_decimation").value)
-        self._skipped_states = 0
         robot_file = str(p("robot_file").value)
         if not robot_file:
             raise ConfigError("parameter robot_file is required")
@@ -104,8 +102,12 @@ class ImpedanceControllerNode(Node):
             self, ros_util.DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
         )
         ros_util.serve_topic_status(self, [self.cmd_pub, self.diag_pub])
+        # Real time: the driver's control-rate states (it closes the law on every state).
         self.create_subscription(
-            JointState, interfaces.JOINT_STATES, self._on_state, ros_util.LOOP_QOS
+            JointState,
+            interfaces.JOINT_STATES if self.lockstep else interfaces.CONTROL_JOINT_STATES,
+            self._on_state,
+            ros_util.LOOP_QOS,
         )
         self._ref_sub = self.create_subscription(
             JointReference, interfaces.JOINT_REFERENCE, self._on_reference, ros_util.LOOP_QOS
@@ -230,13 +232,6 @@ class ImpedanceControllerNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         self._last_state_wall = time.monotonic()
-        if not self.lockstep:
-            # Real time: the driver closes the law on every state; a setpoint every N is
-            # enough, and leaves the CPU to the driver's loop.
-            self._skipped_states += 1
-            if self._skipped_states < self.decimation:
-                return
-            self._skipped_states = 0
         if self.lockstep and self._ref_in_step(msg):
             self._pending = (msg, self._last_state_wall)
             return

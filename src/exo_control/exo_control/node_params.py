@@ -25,15 +25,6 @@ IMPEDANCE_CONTROLLER: Final = (
         choices=("lockstep", "realtime"),
     ),
     ParamSpec(
-        "realtime_state_decimation",
-        4,
-        (
-            "realtime: compute the command on one joint state in N (the driver closes the "
-            "joint-level law on every state itself); lockstep answers every state"
-        ),
-        range=(1, 100),
-    ),
-    ParamSpec(
         "chain",
         "swing",
         "gravity model: swing (hip fixed) or stance (foot fixed)",
@@ -167,15 +158,6 @@ TRAJECTORY_SUPERVISOR: Final = (
             " for a slow reader; realtime: never blocks)"
         ),
         choices=("lockstep", "realtime"),
-    ),
-    ParamSpec(
-        "realtime_state_decimation",
-        4,
-        (
-            "realtime: publish the reference on one joint state in N (the driver closes the "
-            "joint-level law on every state itself); lockstep answers every state"
-        ),
-        range=(1, 100),
     ),
     ParamSpec(
         "fault_on_driver_error",

@@ -51,8 +51,6 @@ class TrajectorySupervisorNode(Node):
         if mode not in ("lockstep", "realtime"):
             raise ConfigError(f"control_mode must be lockstep or realtime, not {mode!r}")
         self.lockstep = mode == "lockstep"
-        self.decimation = int(p("realtime_state_decimation").value)
-        self._skipped_states = 0
         robot_file = str(p("robot_file").value)
         if not robot_file:
             raise ConfigError("parameter robot_file is required")
@@ -90,8 +88,12 @@ class TrajectorySupervisorNode(Node):
         self.state_pub = ros_util.CountingPublisher(
             self, SupervisorStateMsg, interfaces.SUPERVISOR_STATE, ros_util.STATE_PUB_QOS
         )
+        # Real time: the driver's control-rate states (it closes the law on every state).
         self.create_subscription(
-            JointState, interfaces.JOINT_STATES, self._on_state, ros_util.LOOP_QOS
+            JointState,
+            interfaces.JOINT_STATES if self.lockstep else interfaces.CONTROL_JOINT_STATES,
+            self._on_state,
+            ros_util.LOOP_QOS,
         )
         self.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, self._on_diagnostics, 10)
         self.create_service(SetMode, interfaces.SET_MODE, self._on_set_mode)
@@ -107,13 +109,6 @@ class TrajectorySupervisorNode(Node):
     # -- joint states: one reference each -------------------------------------------------
 
     def _on_state(self, msg: JointState) -> None:
-        if not self.lockstep:
-            # Real time: a reference every N states is enough (the controller computes on
-            # every Nth state too, and the driver closes the law on every one).
-            self._skipped_states += 1
-            if self._skipped_states < self.decimation:
-                return
-            self._skipped_states = 0
         stamp_ns = ros_util.stamp_ns(msg.header.stamp)
         q = self._positions(msg)
         try:

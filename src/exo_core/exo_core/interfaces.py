@@ -98,6 +98,10 @@ class TopicInfo(NamedTuple):
 
 
 JOINT_STATES: Final = "/exo/joint_states"
+#: Real time: one joint state in the driver's `control_state_decimation`, for the nodes
+#: above the driver (controller, supervisor); the driver closes its joint-level law on
+#: every state itself. A subset of JOINT_STATES, so not recorded. Lockstep: unused.
+CONTROL_JOINT_STATES: Final = "/exo/joint_states/control"
 JOINT_REFERENCE: Final = "/exo/joint_reference"
 JOINT_TORQUE_COMMAND: Final = "/exo/joint_torque_command"
 SUPERVISOR_STATE: Final = "/exo/supervisor_state"

@@ -61,6 +61,15 @@ SIM_JOINT_DRIVER: Final = (
         range=(0.0, 1.0),
     ),
     ParamSpec(
+        "control_state_decimation",
+        4,
+        (
+            "realtime: publish one state in N on /exo/joint_states/control for the controller "
+            "and the supervisor (every state goes to /exo/joint_states)"
+        ),
+        range=(1, 100),
+    ),
+    ParamSpec(
         "setpoint_advance",
         False,
         "realtime: move the position setpoint along its velocity by its age (q_d + qd_d * age)",

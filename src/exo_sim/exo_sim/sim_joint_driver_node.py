@@ -156,6 +156,14 @@ class SimJointDriver(LifecycleNode):
             if self._lockstep_param()
             else None
         )
+        # Real time: one state in N for the nodes above (they answer at that rate).
+        self.control_state_pub = (
+            None
+            if self._lockstep_param()
+            else self.create_publisher(JointState, interfaces.CONTROL_JOINT_STATES, loop_qos)
+        )
+        self._control_every = int(self.get_parameter("control_state_decimation").value)
+        self._since_control = 0
         self.diag_pub = ros_util.CountingPublisher(
             self, ros_util.DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
         )
@@ -321,6 +329,11 @@ class SimJointDriver(LifecycleNode):
             clock.clock = msg.header.stamp
             self.clock_pub.publish(clock)
         self.state_pub.publish(msg)
+        if self.control_state_pub is not None:
+            self._since_control += 1
+            if self._since_control >= self._control_every:
+                self._since_control = 0
+                self.control_state_pub.publish(msg)
 
     def _on_command(self, msg: JointTorqueCommand) -> None:
         loop, order = self.loop, self.order
