@@ -1,6 +1,6 @@
 # The closed loop in simulation: simulated joint driver, trajectory supervisor and
-# gravity-compensating impedance controller, each its own process (Figure 7 of the
-# single-leg paper). Paths are relative to config/. `robot_file`, `scenario_file` and
+# gravity-compensating impedance controller, each its own process (Figure 7 of Sarajchi
+# & Sirlantzis). Paths are relative to config/. `robot_file`, `scenario_file` and
 # `control_mode` listed under `inputs` are passed from the bringup's command line.
 name: sim
 nodes:

@@ -1,4 +1,4 @@
-"""The whole graph over DDS reproduces Figure 13F of the single-leg paper (lockstep).
+"""The whole graph over DDS reproduces Figure 13F of Sarajchi & Sirlantzis (lockstep).
 
 sle_paper.yaml + paper_step.yaml: at the end of each 3 s segment |q_ref - q| < 1e-6 rad on
 every joint, and the steady torque equals G(q_ref) of the model within 1e-6 N·m. The run
