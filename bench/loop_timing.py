@@ -567,9 +567,23 @@ def print_figures(result: dict[str, Any]) -> None:
         f"   achieved loop rate:          {r['loop_rate_hz']:.1f} Hz "
         f"(publish interval p50 {_ms(iv, 'p50_ms')} / p99 {_ms(iv, 'p99_ms')} / "
         f"max {_ms(iv, 'max_ms')} ms; {r['overruns_1_5_period']} intervals > 1.5 periods)",
-        f"   commands inside the period:  {monitor_share}; by latency "
+        "   joint-level loop (the driver closes the law on its own state each period):",
+        f"       periods started within 0.1 / 0.2 ms of schedule: "
+        f"{_pct(r.get('started_within_0_1ms_share'))} / "
+        f"{_pct(r.get('started_within_0_2ms_share'))}; skipped periods "
+        f"{r.get('skipped_periods', '-')}",
+        f"       period-start lateness p50 {_ms(r.get('period_start_lateness'), 'p50_ms')}  "
+        f"p99 {_ms(r.get('period_start_lateness'), 'p99_ms')}  "
+        f"p99.9 {_ms(r.get('period_start_lateness'), 'p999_ms')}  "
+        f"max {_ms(r.get('period_start_lateness'), 'max_ms')} ms",
+        f"       setpoint age at use p50 {_ms(r.get('setpoint_age'), 'p50_ms')}  "
+        f"p99 {_ms(r.get('setpoint_age'), 'p99_ms')}  "
+        f"p99.9 {_ms(r.get('setpoint_age'), 'p999_ms')}  "
+        f"max {_ms(r.get('setpoint_age'), 'max_ms')} ms "
+        f"(late beyond deadline_s {1e3 * r['deadline_s']:.1f} ms)",
+        f"   watched periods on time (setpoint age):  {monitor_share}; answers by latency "
         f"{_pct(by_lat)} of {r['steps']} states",
-        f"   commands within 0.5 ms:      {monitor_safe}; by latency {_pct(by_lat_safe)}",
+        f"   answers within 0.5 ms:       {monitor_safe}; by latency {_pct(by_lat_safe)}",
         f"   late / missing:              {r['late']} / {r['missing']}  "
         f"(longest miss streak {r['longest_miss_streak']}; streaks by length {bins}; "
         f"{streaks['fault_long']} longer than {streaks['limit']})",
