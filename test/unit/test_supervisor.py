@@ -304,6 +304,25 @@ def test_time_and_posture_validation():
         sup.request(H, now_s=3.0, q_measured_rad=[0.0, 0.0])
 
 
+def test_one_far_future_stamp_does_not_lock_the_supervisor_in_fault():
+    """A state stamped far ahead, then normal states: FAULT, and a reset at normal time
+    works (time restarts in FAULT); outside FAULT time still may not run backwards."""
+    sup = make_supervisor()
+    to_mode(sup, H, 1.0)
+    sup.update(1e9, np.zeros(3))  # one hostile stamp, 31 years ahead
+    with pytest.raises(ControlError, match="backwards"):
+        sup.update(1.001, np.zeros(3))
+    sup.fault("bad joint state: time ran backwards", now_s=1.001)  # as the node does
+    assert sup.update(1.002, np.zeros(3)) is None  # FAULT streams nothing, no error
+    ok, message = sup.reset(now_s=1.003)
+    assert ok, message
+    assert sup.mode is I
+    assert sup.request(H, now_s=1.004, q_measured_rad=np.zeros(3))[0]
+    assert sup.update(1.005, np.zeros(3)) is not None
+    with pytest.raises(ControlError, match="backwards"):
+        sup.update(1.0, np.zeros(3))
+
+
 def _random_session(seed):
     """A random but reproducible sequence of requests and updates."""
     rng = np.random.default_rng(seed)

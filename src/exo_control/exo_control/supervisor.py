@@ -366,9 +366,15 @@ class Supervisor:
     # -- internals -----------------------------------------------------------------
 
     def _check_time(self, now_s: float) -> None:
+        """Refuse non-finite time, and time running backwards outside FAULT.
+
+        In FAULT nothing is streamed, so time may start again from an earlier point: one
+        state stamped far in the future (then refused as running backwards, which faults)
+        must not make every later state and every reset fail for good.
+        """
         if not math.isfinite(now_s):
             raise ControlError(f"now_s must be finite, got {now_s}")
-        if now_s < self._last_now_s:
+        if now_s < self._last_now_s and self._mode is not Mode.FAULT:
             raise ControlError(f"time ran backwards: {now_s} < {self._last_now_s}")
         self._last_now_s = now_s
 
