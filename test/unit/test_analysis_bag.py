@@ -22,6 +22,7 @@ from exo_control.analysis import bag_reader, bag_topics, mcap_chunks
 from exo_control.analysis.bag_reader import exo_typestore, read_topics
 from exo_control.analysis.cli import main
 from exo_control.errors import AnalysisError
+from exo_core.control.joint_impedance import MESSAGE_FIELDS
 
 ROOT = Path(__file__).resolve().parents[2]
 MSG_DIR = ROOT / "src" / "exo_msgs" / "msg"
@@ -38,12 +39,6 @@ SATURATED_HIP = ((100, 150), (3100, 3120))  # sample ranges with the hip saturat
 LATE = (500, 501, 502, 503, 504)  # commands stamped 2 ms after their state
 STATE_LATENCY_NS = 200_000
 COMMAND_LATENCY_NS = 500_000
-
-
-#: The joint-level fields of JointTorqueCommand (exo_msgs README).
-JOINT_LEVEL_FIELDS = (
-    "position", "velocity", "stiffness", "damping", "effort_feedforward", "effort_limit"
-)  # fmt: skip
 
 
 @pytest.fixture(autouse=True)
@@ -158,7 +153,7 @@ def write_bag(
             saturated=sat,
             status=0 if valid else 2,
             # A pure torque command: the joint-level arrays empty (the bags of before).
-            **{f: np.zeros(0) for f in JOINT_LEVEL_FIELDS},
+            **{f: np.zeros(0) for f in MESSAGE_FIELDS.values()},
         )
         recv = stamp + (2 * DT_NS + COMMAND_LATENCY_NS if late else COMMAND_LATENCY_NS)
         out.append(("/exo/joint_torque_command", recv, cmd, cmd_t.__msgtype__))

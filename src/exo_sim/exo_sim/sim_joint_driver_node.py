@@ -39,7 +39,12 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from exo_core import interfaces, rt
-from exo_core.control.joint_impedance import JointSetpoint, SetpointError, setpoint_from_fields
+from exo_core.control.joint_impedance import (
+    MESSAGE_FIELDS,
+    JointSetpoint,
+    SetpointError,
+    setpoint_from_fields,
+)
 from exo_core.driver.loop import DriverLoop, FloatArray, JointsFault, LoopConfig
 from exo_core.errors import ConfigError, ExoError
 from exo_core.joints import JointOrder
@@ -114,21 +119,10 @@ def command_setpoint(msg: JointTorqueCommand, order: JointOrder) -> JointSetpoin
         CommandRejected, SetpointError: with the field and the reason.
     """
     tau = validate_command(msg.name, msg.effort, order)
-    fields = {name: getattr(msg, JOINT_LEVEL_FIELDS[name]) for name in JOINT_LEVEL_FIELDS}
+    fields = {key: getattr(msg, attr) for key, attr in MESSAGE_FIELDS.items()}
     if all(len(v) == 0 for v in fields.values()):
         return JointSetpoint.torque(tau, len(order))
-    return setpoint_from_fields(msg.name, dict(fields), order)
-
-
-#: The message field of each joint-level setpoint field (exo_core.control.joint_impedance).
-JOINT_LEVEL_FIELDS = {
-    "position": "position",
-    "velocity": "velocity",
-    "stiffness": "stiffness",
-    "damping": "damping",
-    "feedforward": "effort_feedforward",
-    "effort_limit": "effort_limit",
-}
+    return setpoint_from_fields(msg.name, fields, order)
 
 
 class SimJointDriver(LifecycleNode):

@@ -37,6 +37,15 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: The setpoint's fields, in the order of `JointSetpoint` and of the message.
 FIELDS = ("position", "velocity", "stiffness", "damping", "feedforward", "effort_limit")
+#: Each field's name in exo_msgs/JointTorqueCommand (all empty there: a pure torque command).
+MESSAGE_FIELDS = {
+    "position": "position",
+    "velocity": "velocity",
+    "stiffness": "stiffness",
+    "damping": "damping",
+    "feedforward": "effort_feedforward",
+    "effort_limit": "effort_limit",
+}
 
 
 class SetpointError(ExoError):

@@ -253,7 +253,6 @@ class DriverLoop:
         self._cond = threading.Condition(threading.Lock())
         self._cmd = JointSetpoint.zero(config.n_joints)
         self._cmd_state_ns = -1  # state stamp the newest valid command answers
-        self._cmd_arrival = -math.inf  # clock() of its arrival
         self._cmd_made_at = -math.inf  # clock() of the publication of the state it answers
         self._published_at: OrderedDict[int, float] = OrderedDict()
         self._gate_open = not config.start_gated
@@ -289,7 +288,6 @@ class DriverLoop:
                 reason = ""
                 self._cmd = setpoint
                 self._cmd_state_ns = state_ns
-                self._cmd_arrival = arrival
                 self._cmd_made_at = published
                 self._cond.notify_all()
         if reason or published is None:
