@@ -605,3 +605,43 @@ def test_progress_bar_on_terminal_and_pipe() -> None:
     quiet = _Stream(tty=True)
     ProgressBar(quiet, min_total=1000)(5, 100)  # type: ignore[arg-type]
     assert quiet.text == ""
+
+
+@pytest.mark.parametrize("clock_messages", [0, 3])
+def test_stamp_holes_judged_only_in_lockstep(
+    tmp_path: Path, store: Typestore, clock_messages: int
+) -> None:
+    """The recorder subscribes to /clock in real time too: an empty /clock is no lockstep."""
+    from exo_control.analysis.bag_reader import load_exo_bag
+    from exo_control.analysis.completeness import check_recording
+
+    js_t, clock_t = (
+        store.types["sensor_msgs/msg/JointState"],
+        store.types["rosgraph_msgs/msg/Clock"],
+    )
+    bag = tmp_path / "bag"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        js = writer.add_connection("/exo/joint_states", js_t.__msgtype__, typestore=store)
+        clock = writer.add_connection("/clock", clock_t.__msgtype__, typestore=store)
+        for i in range(clock_messages):
+            msg = clock_t(clock=_stamp(store, T0_NS + i * DT_NS))
+            writer.write(clock, T0_NS + i * DT_NS, store.serialize_cdr(msg, clock_t.__msgtype__))
+        for i in [*range(20), *range(23, 40)]:  # three periods missing after #19
+            stamp = T0_NS + i * DT_NS
+            msg = js_t(
+                header=_header(store, stamp),
+                name=list(JOINTS),
+                position=np.zeros(3),
+                velocity=np.zeros(3),
+                effort=np.zeros(3),
+            )
+            writer.write(js, stamp, store.serialize_cdr(msg, js_t.__msgtype__))
+    verdict = check_recording(load_exo_bag(bag), bag)
+    holes = [p for p in verdict.problems if "hole" in p]
+    if clock_messages:
+        assert holes == [
+            "/exo/joint_states: 3 periods missing in 1 hole(s) of the lockstep stamps "
+            "(first after t=0.019 s)"
+        ]
+    else:
+        assert holes == []

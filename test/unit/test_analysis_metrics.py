@@ -212,6 +212,17 @@ def test_latency_direct_and_via_receive_times() -> None:
     assert via.unmatched_commands == 0
 
 
+def test_latency_counts_only_the_first_answer_to_a_state() -> None:
+    js_stamp = (np.arange(10) * 1_000_000).astype(np.int64)
+    # states stop after #9; the controller repeats its safe output on #9 every 10 ms
+    cmd_state = np.concatenate([js_stamp, np.full(5, js_stamp[-1])])
+    cmd_recv = np.concatenate([js_stamp + 300_000, js_stamp[-1] + np.arange(1, 6) * 10_000_000])
+    lat = command_latency(cmd_recv, cmd_state, js_stamp, js_stamp)
+    assert lat.method == "state_stamp_to_command_receive"
+    np.testing.assert_allclose(lat.latency_s[:10], 3e-4)
+    assert np.all(np.isnan(lat.latency_s[10:]))
+
+
 def test_command_timing_late_and_unanswered() -> None:
     js = (np.arange(10) * 1_000_000).astype(np.int64)
     state = np.delete(js, [4])  # state 4 never answered

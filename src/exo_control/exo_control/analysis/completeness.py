@@ -177,7 +177,9 @@ def check_recording(data: ExoBagData, bag: Path) -> Completeness:
         exact = publisher.get("exact") or []
         problems += count_problems(counts, published, exact=[str(t) for t in exact])
     js = data.joint_states.stamp_ns
-    lockstep = interfaces.CLOCK in data.info.topic_types
+    # A lockstep run publishes /clock; the recorder subscribes to it in real time too, so
+    # the topic is in every bag (empty in real time, whose stamps follow the wall clock).
+    lockstep = counts.get(interfaces.CLOCK, 0) > 0
     if lockstep:
         sources.append("lockstep joint-state stamps")
         holes, missing, first = lockstep_holes(js)

@@ -99,10 +99,17 @@ def command_latency(
         js_stamp_ns: Joint-state header stamps.
         js_receive_ns: Joint-state receive stamps.
 
+    A command for a state already answered (a controller repeating its safe output on
+    the last state it saw while states are stale) is the same state answered again, not a
+    latency: it is NaN here.
+
     Returns:
         The latencies, the method and how many commands matched no joint state.
     """
     direct = (cmd_receive_ns - cmd_state_stamp_ns).astype(np.float64) * 1e-9
+    repeat = np.ones(cmd_state_stamp_ns.shape, dtype=np.bool_)
+    repeat[np.unique(cmd_state_stamp_ns, return_index=True)[1]] = False
+    direct[repeat] = np.nan
     order = np.argsort(js_stamp_ns, kind="stable")
     stamps = js_stamp_ns[order]
     pos = np.clip(np.searchsorted(stamps, cmd_state_stamp_ns), 0, max(stamps.shape[0] - 1, 0))
@@ -112,12 +119,13 @@ def command_latency(
         else np.zeros(cmd_state_stamp_ns.shape, dtype=np.bool_)
     )
     unmatched = int(np.count_nonzero(~matched))
-    if direct.size and -1e-3 <= float(np.median(direct)) <= 1.0:
+    if np.any(~repeat) and -1e-3 <= float(np.nanmedian(direct)) <= 1.0:
         return LatencyResult(direct, "state_stamp_to_command_receive", unmatched)
     lat = np.full(cmd_receive_ns.shape, np.nan, dtype=np.float64)
     if stamps.size:
         recv = js_receive_ns[order][pos]
         lat[matched] = (cmd_receive_ns[matched] - recv[matched]).astype(np.float64) * 1e-9
+        lat[repeat] = np.nan
     return LatencyResult(lat, "state_receive_to_command_receive", unmatched)
 
 
