@@ -2,11 +2,25 @@
 """Timing benchmark of the real-time 1 kHz loop: driver + supervisor + controller.
 
     source ros_ws/env.sh
-    python bench/loop_timing.py [--duration 60] [--executor single|events]
+    python bench/loop_timing.py [--duration 60] [--compare] [--record] [--latch]
+                                [--command-interface joint_impedance|torque]
+                                [--no-placement] [--executor events|single]
                                 [--composed | --composed-pair] [--affinity] [--rt]
-                                [--sub-depth N] [--gc default|freeze|off]
-                                [--switch-interval S] [--latch] [--scenario walk|hold]
+                                [--sub-depth N] [--gc freeze|default|off]
+                                [--switch-interval S] [--scenario walk|hold]
                                 [--domain-id 171] [--name NAME]
+
+By default the nodes run as the production files configure them in real time
+(EventsExecutor, gc frozen after start-up, the driver's loop thread alone on CPU 1 at
+SCHED_FIFO 90, its other threads on CPU 0 at 70, the controller at 60, the supervisor at
+50, where permitted); --no-placement runs them unpinned at normal priority, and
+--affinity/--rt lay the older placements of docs/LOOP_TIMING.md over the production one.
+--compare runs, in one invocation, the same walk in lockstep (the tracking reference and
+how fast lockstep runs against the wall clock), then in real time with pure torque
+commands (the torque path of before: the controller's effort applied as computed) and
+with joint-level commands (the driver closes Eq. 23 on its own state each period), each
+recorded, and prints them side by side with the tracking RMS per joint over the same
+window of the gait.
 
 Brings the graph up in `realtime` mode through `exo_control.bringup.run` on the loopback DDS
 profile: graph `sim` (three processes), `sim_composed` with --composed (one process,
@@ -94,8 +108,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         description="Time the real-time loop (docs/LOOP_TIMING.md); prints figures, never asserts."
     )
     parser.add_argument("--duration", type=float, default=60.0, help="measurement window, s")
-    parser.add_argument("--executor", choices=("single", "events"), default="single",
-                        help="executor of every node: SingleThreadedExecutor or EventsExecutor")
+    parser.add_argument("--executor", choices=("single", "events"),
+                        help="executor of every node: SingleThreadedExecutor or EventsExecutor "
+                             "(default: the nodes' own, the EventsExecutor in real time)")
     parser.add_argument("--composed", action="store_true",
                         help="the three nodes in one process (graph sim_composed)")
     parser.add_argument("--composed-pair", action="store_true",
@@ -106,8 +121,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                              "the simulation-loop thread to CPU 0, the rest to CPU 1)")
     parser.add_argument("--rt", action="store_true",
                         help="SCHED_FIFO for every thread of the loop (where permitted)")
-    parser.add_argument("--gc", choices=("default", "freeze", "off"), default="default",
-                        help="garbage collector of every node process (EXO_GC)")
+    parser.add_argument("--gc", choices=("default", "freeze", "off"), default="freeze",
+                        help="garbage collector of every node process (EXO_GC; the loop's "
+                             "nodes freeze by default, 'default' is Python's)")
     parser.add_argument("--switch-interval", type=float, metavar="S",
                         help="GIL switch interval of every node process, s "
                              "(EXO_SWITCH_INTERVAL_S; Python's default 0.005)")
@@ -125,6 +141,21 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="extra parameter for the driver (composed: every node that "
                              "declares it), e.g. diagnostics_period_s:=10.0; repeatable")
+    parser.add_argument("--command-interface", choices=("joint_impedance", "torque"),
+                        default="joint_impedance",
+                        help="the controller's commands: joint-level (the driver closes the "
+                             "law every period) or pure torque (the torque path of before)")
+    parser.add_argument("--no-placement", action="store_true",
+                        help="run every node unpinned at normal priority (the production "
+                             "files pin and prioritise the loop's threads in real time)")
+    parser.add_argument("--record", action="store_true",
+                        help="record the run (the bringup's recorder) and print the walk's "
+                             "tracking RMS over the window")
+    parser.add_argument("--compare", action="store_true",
+                        help="one run of three: the same walk in lockstep (tracking "
+                             "reference, lockstep speed), then real time with torque "
+                             "commands, then with joint-level commands, each recorded; "
+                             "prints them side by side")
     parser.add_argument("--robot", default="sle_paper")
     parser.add_argument("--settle", type=float, default=SETTLE_S,
                         help="wall time between 'graph up' and the window, s")
@@ -234,8 +265,18 @@ class Bench:
             # the bench lifts the DDS threads one level afterwards (place_process).
             driver_params["rt_priority"] = str(lay.python_prio)
             driver_params["loop_rt_priority"] = str(lay.python_prio)
+        controller_params = {"command_interface": args.command_interface}
+        supervisor_params: dict[str, str] = {}
+        if args.no_placement:
+            driver_params.update(cpu_affinity="''", loop_cpu_affinity="''", rt_priority="0",
+                                 loop_rt_priority="0")
+            controller_params.update(cpu_affinity="''", rt_priority="0")
+            supervisor_params.update(cpu_affinity="''", rt_priority="0")
         # The bench's own environment is the graph's (dds_environment copies os.environ).
-        os.environ["EXO_EXECUTOR"] = args.executor
+        if args.executor:
+            os.environ["EXO_EXECUTOR"] = args.executor
+        else:
+            os.environ.pop("EXO_EXECUTOR", None)
         if args.switch_interval:
             os.environ["EXO_SWITCH_INTERVAL_S"] = repr(args.switch_interval)
         else:
@@ -244,10 +285,7 @@ class Bench:
             os.environ["EXO_LOOP_SUB_DEPTH"] = str(args.sub_depth)
         else:
             os.environ.pop("EXO_LOOP_SUB_DEPTH", None)
-        if args.gc == "default":
-            os.environ.pop("EXO_GC", None)
-        else:
-            os.environ["EXO_GC"] = args.gc
+        os.environ["EXO_GC"] = args.gc
         if args.composed and args.composed_pair:
             raise SystemExit("--composed and --composed-pair exclude each other")
         graph = "sim_composed" if args.composed else "sim"
@@ -261,10 +299,11 @@ class Bench:
             scenario=None,
             control_mode="realtime",
             run_dir=self.run_dir,
-            record=False,
+            record=args.record,
             analyze=False,
             domain_id=args.domain_id,
-            extra_parameters={DRIVER: driver_params},
+            extra_parameters={DRIVER: driver_params, CONTROLLER: controller_params,
+                              SUPERVISOR: supervisor_params},
         )
         sink = open(os.devnull, "w") if args.quiet else None  # noqa: SIM115
         self.bringup = Bringup(self.options, sink=sink)
@@ -483,7 +522,12 @@ class Bench:
         bench1 = _self_cpu_seconds()
         codes = b.stop()
         busy = (sys1[0] - sys0[0]) / max(sys1[1] - sys0[1], 1.0)
+        tracking = None
+        if args.record and b.bag_path is not None:
+            tracking = walk_tracking(b.bag_path, RAMP_IN_S, args.duration)
+            tracking["recording_problems"] = list(b.recording_problems)
         return {
+            "tracking": tracking,
             "config": self.describe(),
             "startup_fault": startup_fault,
             "startup_report": self.startup_report,
@@ -503,13 +547,82 @@ class Bench:
 
     def describe(self) -> dict[str, Any]:
         a = self.args
-        return {"executor": a.executor, "composed": a.composed,
+        return {"executor": a.executor or "events (the nodes' own)", "composed": a.composed,
                 "composed_pair": a.composed_pair, "affinity": a.affinity,
                 "rt": a.rt, "gc": a.gc, "switch_interval_s": a.switch_interval,
                 "sub_depth": a.sub_depth, "latch": a.latch,
+                "command_interface": a.command_interface, "no_placement": a.no_placement,
+                "record": a.record,
                 "scenario": a.scenario, "duration_s": a.duration, "params": a.param,
                 "domain_id": a.domain_id, "layout": self.layout.__dict__,
                 "command": " ".join(["python", "bench/loop_timing.py", *sys.argv[1:]])}
+
+
+def walk_tracking(bag: Path, skip_s: float, duration_s: float) -> dict[str, Any]:
+    """Tracking RMS per joint over the window of a recorded walk, deg.
+
+    The window is [last entry into WALK + skip_s, + duration_s] in the joint states' own
+    stamps (graph time, in lockstep and in real time alike), so a lockstep run and a
+    real-time run of the same scenario are judged over the same part of the gait.
+    """
+    import numpy as np
+
+    from exo_control.analysis.bag_reader import load_exo_bag
+    from exo_control.analysis.config import MetricsConfig
+    from exo_control.analysis.sections.tracking import tracking_arrays, tracking_metrics
+
+    data = load_exo_bag(bag)
+    sup = data.supervisor
+    arrays = tracking_arrays(data, MetricsConfig())
+    if sup is None or arrays is None:
+        return {"error": "no supervisor state or no reference in the bag"}
+    walk = sup.mode == sup.mode_value("WALK")
+    entries = np.flatnonzero(walk & ~np.concatenate([[False], walk[:-1]]))
+    if entries.size == 0:
+        return {"error": "the supervisor never entered WALK"}
+    start_s = float(data.rel_s(sup.stamp_ns[entries[-1:]])[0]) + skip_s
+    window = (arrays.t_s >= start_s) & (arrays.t_s < start_s + duration_s) & arrays.valid
+    joints = tracking_metrics(arrays.q_ref_rad[window], arrays.q_rad[window], arrays.joints)
+    return {
+        "window_start_s": start_s,
+        "samples": int(np.count_nonzero(window)),
+        "rms_deg": {j: t.rms_error_deg for j, t in joints.items()},
+        "max_abs_deg": {j: t.max_abs_error_deg for j, t in joints.items()},
+    }
+
+
+def lockstep_reference(args: argparse.Namespace, run_dir: Path) -> dict[str, Any]:
+    """The same walk in lockstep, recorded: tracking over the same window, and its speed."""
+    from exo_control.bringup.run import Bringup, RunOptions, resolve_config_path
+
+    graph_s = RAMP_IN_S + args.duration
+    options = RunOptions(
+        graph="sim",
+        robot=args.robot,
+        scenario=str(resolve_config_path(args.scenario, "scenarios")),
+        control_mode="lockstep",
+        run_dir=run_dir,
+        record=True,
+        analyze=False,
+        duration_s=graph_s,
+        domain_id=args.domain_id,
+    )
+    sink = open(os.devnull, "w") if args.quiet else None  # noqa: SIM115
+    bringup = Bringup(options, sink=sink)
+    print(f"[bench] lockstep reference: {graph_s:.1f} s of graph time", flush=True)
+    try:
+        bringup.start()
+        t0 = time.monotonic()
+        ended = bringup.run_scenario()
+        wall_s = time.monotonic() - t0
+    finally:
+        codes = bringup.stop()
+    assert bringup.bag_path is not None
+    tracking = walk_tracking(bringup.bag_path, RAMP_IN_S, args.duration)
+    tracking["recording_problems"] = list(bringup.recording_problems)
+    return {"ended": ended, "graph_s": graph_s, "wall_s": wall_s,
+            "speed_vs_wall": graph_s / wall_s, "tracking": tracking, "exit_codes": codes,
+            "run_dir": str(run_dir)}
 
 
 def _place_dds_only(pid: int, prio: int) -> list[str]:
@@ -553,6 +666,8 @@ def print_figures(result: dict[str, Any]) -> None:
     label = (f"executor={c['executor']} composed={composed} affinity={c['affinity']} "
              f"rt={c['rt']} gc={c['gc']} switch={c['switch_interval_s'] or 'default'} "
              f"sub_depth={c['sub_depth'] or 10} "
+             f"commands={c['command_interface']} "
+             f"placement={'none' if c['no_placement'] else 'production'} "
              f"scenario={c['scenario']}")
     monitor_share = (f"{100 * share:.3f} % ({r['on_time']} of {periods} watched periods)"
                      if share is not None else "- (deadline monitor not armed)")
@@ -610,6 +725,65 @@ def print_figures(result: dict[str, Any]) -> None:
            if result["scenario_error"] else ""),
         f"   run directory: {result['run_dir']}",
     ]
+    tr = result.get("tracking")
+    if tr:
+        lines.insert(-1, "   " + _tracking_line(tr))
+    print("\n".join(lines), flush=True)
+
+
+def _tracking_line(tr: dict[str, Any]) -> str:
+    if "error" in tr:
+        return f"tracking: {tr['error']}"
+    rms = ", ".join(f"{j} {v:.3f}" for j, v in tr["rms_deg"].items() if v is not None)
+    problems = tr.get("recording_problems") or []
+    return (f"tracking RMS over the window [deg]: {rms} ({tr['samples']} states); recording "
+            + ("complete" if not problems else "INCOMPLETE: " + "; ".join(problems)))
+
+
+def print_comparison(ref: dict[str, Any], runs: dict[str, dict[str, Any]]) -> None:
+    """The lockstep reference and the real-time runs side by side."""
+    names = list(runs)
+    ref_rms = ref["tracking"].get("rms_deg", {})
+
+    def row(label: str, values: list[str]) -> str:
+        return f"   {label:<44}" + "".join(f"{v:>22}" for v in values)
+
+    def rep(key: str, sub: str | None = None, fmt: str = "{:.3f}") -> list[str]:
+        out = []
+        for n in names:
+            v = runs[n]["report"].get(key)
+            if sub is not None:
+                v = v.get(sub) if isinstance(v, dict) else None
+            out.append(fmt.format(v) if v is not None else "-")
+        return out
+
+    lines = ["", "== side by side (one bench run; the same walk and window)",
+             row("", names),
+             row("loop rate, Hz", rep("loop_rate_hz", fmt="{:.1f}")),
+             row("periods started within 0.1 ms, %",
+                 [_pct(runs[n]["report"].get("started_within_0_1ms_share")) for n in names]),
+             row("periods started within 0.2 ms, %",
+                 [_pct(runs[n]["report"].get("started_within_0_2ms_share")) for n in names]),
+             row("skipped periods", rep("skipped_periods", fmt="{}")),
+             row("setpoint age at use p50, ms", rep("setpoint_age", "p50_ms")),
+             row("setpoint age at use p99, ms", rep("setpoint_age", "p99_ms")),
+             row("setpoint age at use p99.9, ms", rep("setpoint_age", "p999_ms")),
+             row("setpoint age at use max, ms", rep("setpoint_age", "max_ms")),
+             row("streaks the production rule latches on",
+                 [str(runs[n]["report"]["miss_streaks"]["fault_long"]) for n in names]),
+             row("safety faults latched", [str(len(runs[n]["report"]["faults"])) for n in names])]
+    for joint, ref_v in ref_rms.items():
+        vals = []
+        for n in names:
+            v = (runs[n].get("tracking") or {}).get("rms_deg", {}).get(joint)
+            vals.append(f"{v:.3f} ({100 * (v / ref_v - 1):+.1f} %)" if v and ref_v else "-")
+        lines.append(row(f"tracking RMS {joint}, deg (lockstep {ref_v:.3f})", vals))
+    for n in names:
+        cpu = ", ".join(f"{k} {v:.0f}" for k, v in runs[n]["cpu_percent"].items())
+        lines.append(f"   CPU (% of one core), {n}: {cpu}")
+    lines.append(f"   lockstep reference: {ref['graph_s']:.1f} s of graph time in "
+                 f"{ref['wall_s']:.1f} s of wall time ({ref['speed_vs_wall']:.2f}x real time); "
+                 f"{_tracking_line(ref['tracking'])}")
     print("\n".join(lines), flush=True)
 
 
@@ -622,6 +796,38 @@ def main(argv: list[str] | None = None) -> int:
     if not os.environ.get("AMENT_PREFIX_PATH") or not os.environ.get("EXO_ROOT"):
         print("loop_timing: source ros_ws/env.sh first", file=sys.stderr)
         return 1
+    if args.compare:
+        return compare(args)
+    return run_one(args)
+
+
+def compare(args: argparse.Namespace) -> int:
+    """--compare: lockstep reference, then torque commands, then joint-level commands."""
+    import copy
+
+    base = args.name or time.strftime("loop-compare-%Y%m%d-%H%M%S")
+    root = REPO / "runs" / base
+    try:
+        ref = lockstep_reference(args, root / "lockstep")
+    except Exception as exc:  # a bench: report and go on to the real-time runs
+        print(f"[bench] lockstep reference failed: {exc}", file=sys.stderr, flush=True)
+        ref = {"graph_s": 0.0, "wall_s": 0.0, "speed_vs_wall": 0.0,
+               "tracking": {"error": str(exc)}}
+    runs: dict[str, dict[str, Any]] = {}
+    for interface in ("torque", "joint_impedance"):
+        one = copy.copy(args)
+        one.command_interface, one.record, one.name = interface, True, f"{base}/{interface}"
+        code = run_one(one, results=runs, key=interface)
+        if code != 0:
+            return code
+    (root / "compare.json").write_text(json.dumps({"lockstep": ref, **runs}, indent=2) + "\n")
+    print_comparison(ref, runs)
+    print(f"   figures: {root / 'compare.json'}", flush=True)
+    return 0
+
+
+def run_one(args: argparse.Namespace, results: dict[str, Any] | None = None,
+            key: str = "") -> int:
     from exo_control.errors import BringupError
     from exo_core.errors import ConfigError
 
@@ -643,6 +849,8 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
     print_figures(result)
     print(f"   figures: {out}", flush=True)
+    if results is not None:
+        results[key] = result
     return 0
 
 

@@ -14,3 +14,4 @@ impedance_controller:
     pd_ramp_s: 0.5
     reference_sync_timeout_s: 5.0     # lockstep: wall-time bound that only a dead or stalled supervisor reaches
     diagnostics_period_s: 1.0
+    rt_priority: 0                    # realtime: SCHED_FIFO where permitted (0: normal; see docs/LOOP_TIMING.md)

@@ -7,3 +7,4 @@ trajectory_supervisor:
     stop_s: 1.0                                   # smooth stop of a walk or a blend
     state_period_s: 0.1                           # /exo/supervisor_state period (graph time)
     fault_on_driver_error: true
+    rt_priority: 0                                # realtime: SCHED_FIFO where permitted (0: normal)

@@ -7,6 +7,7 @@ diagnostic, zero torque), and the supervisor must enter FAULT and stop streaming
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import pytest
@@ -30,49 +31,24 @@ def realtime(key: tuple[str, str], **extra: str) -> Any:
 #: 0.1 s; a streak fault after 1 s of late setpoints): this test checks the fault, not the
 #: speed of a loaded test machine (bench/loop_timing.py measures that). With tight bounds
 #: a stall of the loaded CI machine latched the fault before the loop had carried any
-#: torque, and the test timed out.
+#: torque, and the test timed out. The watch arms after 1 s of fresh setpoints, as in
+#: production: armed after 0.1 s, a start-up hiccup of the new processes (0.1 s without a
+#: command, one run in six) latched the fault before the supervisor was in HOLD.
 RELAXED = {
     "control_period_s": "0.005",
     "deadline_s": "0.02",
     "command_timeout_s": "0.1",
     "setpoint_hold_s": "0.05",
-    "arm_after_periods": "20",
+    "arm_after_periods": "200",
     "max_consecutive_misses": "200",
 }
 
 
 def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from sensor_msgs.msg import JointState
+    from diagnostic_msgs.msg import DiagnosticStatus
 
-    from exo_core.ros import util as ros_util
-
-    node = probe.node
-    diags: list[Any] = []
-    states: list[Any] = []
-    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
-    node.create_subscription(JointState, "/exo/joint_states", states.append, ros_util.LOOP_QOS)
-    driver = realtime(("exo_sim", "sim_joint_driver"), **RELAXED)
-    controller = realtime(("exo_control", "impedance_controller"))
-    supervisor = NODES[("exo_control", "trajectory_supervisor")]
-    for spec in (driver, supervisor, controller):
-        group.start(spec)
-    for spec in (driver, supervisor, controller):
-        wait_until(
-            lambda s=spec: not probe.missing(s),
-            60.0,
-            f"{spec.name} up",
-            probe.spin,
-            group.check_alive,
-        )
-    # HOLD (references stream, the loop closes) once the supervisor has seen a state.
-    wait_until(
-        lambda: probe.call_set_mode(1).success,
-        30.0,
-        "the supervisor to HOLD",
-        probe.spin,
-        group.check_alive,
-    )
+    loop = Loop(group, probe)
+    diags = loop.diags
 
     def driver_status() -> Any:
         for array in reversed(diags):
@@ -81,16 +57,6 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
                     return status
         return None
 
-    def torque_flowing() -> bool:
-        return bool(states) and any(abs(e) > 0.01 for e in states[-1].effort)
-
-    wait_until(
-        torque_flowing,
-        30.0,
-        "gravity-compensating torque at the joints",
-        probe.spin,
-        group.check_alive,
-    )
     group.kill("impedance_controller")
 
     def faulted() -> bool:
@@ -111,7 +77,7 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
         FaultCode.LOOP_NEVER_CLOSED.value,
     )
     wait_until(
-        lambda: bool(states) and all(e == 0.0 for e in states[-1].effort),
+        lambda: bool(loop.states) and all(e == 0.0 for e in loop.states[-1][1].effort),
         5.0,
         "zero torque at the joints",
         probe.spin,
@@ -126,3 +92,170 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
     )
     assert "sim_joint_driver" in probe.last_state.fault_reason
     assert code in probe.last_state.fault_reason
+
+
+class Loop:
+    """The real-time loop of driver, supervisor and controller, holding, as a probe sees it."""
+
+    def __init__(self, group: Any, probe: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState
+
+        from exo_core.ros import util as ros_util
+
+        self.group, self.probe = group, probe
+        self.diags: list[Any] = []
+        self.states: list[tuple[float, Any]] = []  # (receive time, state)
+        node = probe.node
+        node.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 50)
+        node.create_subscription(
+            JointState,
+            "/exo/joint_states",
+            lambda m: self.states.append((time.monotonic(), m)),
+            ros_util.LOOP_QOS,
+        )
+        self.specs = [
+            realtime(("exo_sim", "sim_joint_driver"), **RELAXED),
+            NODES[("exo_control", "trajectory_supervisor")],
+            realtime(("exo_control", "impedance_controller")),
+        ]
+        for spec in self.specs:
+            group.start(spec)
+        for spec in self.specs:
+            self.wait(lambda s=spec: not probe.missing(s), 60.0, f"{spec.name} up")
+        self._hold()
+        self.wait(self.torque_flowing, 30.0, "gravity-compensating torque at the joints")
+        self.wait(lambda: (self.driver_level() or 0) < 2, 5.0, "a driver status below ERROR")
+        self.diags.clear()  # from here on, what the test does
+
+    def _hold(self) -> None:
+        """HOLD; a fault latched while the processes were starting is cleared once.
+
+        In about one start in thirty the new processes stall for 0.1 to 0.35 s a second or
+        two after start (docs/LOOP_TIMING.md, open), which latches setpoint_expired before
+        the supervisor is in HOLD. These tests check what comes after; the start-up fault
+        is cleared through the normal path (driver clear_fault, supervisor IDLE) and said.
+        """
+        from std_srvs.srv import Trigger
+
+        deadline = time.monotonic() + 30.0
+        cleared = False
+        while time.monotonic() < deadline:
+            self.group.check_alive()
+            if self.probe.call_set_mode(1).success:
+                return
+            if self.supervisor_faulted() and not cleared:
+                print(f"start-up fault cleared: {self.probe.last_state.fault_reason}")
+                self.call(Trigger, interfaces.DRIVER_CLEAR_FAULT, Trigger.Request())
+                self.probe.call_set_mode(0)
+                cleared = True
+            self.probe.spin(0.05)
+        raise AssertionError("the supervisor never took HOLD")
+
+    def wait(self, predicate: Any, timeout_s: float, what: str) -> None:
+        wait_until(predicate, timeout_s, what, self.probe.spin, self.group.check_alive)
+
+    def torque_flowing(self) -> bool:
+        return bool(self.states) and any(abs(e) > 0.01 for e in self.states[-1][1].effort)
+
+    def driver_fault_code(self) -> str:
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        for array in reversed(self.diags):
+            for status in array.status:
+                if "sim_joint_driver" in status.name:
+                    values = {kv.key: kv.value for kv in status.values}
+                    if status.level == DiagnosticStatus.ERROR:
+                        return values.get(interfaces.DIAG_FAULT_CODE, "")
+                    return ""
+        return ""
+
+    def driver_level(self) -> int | None:
+        for array in reversed(self.diags):
+            for status in array.status:
+                if "sim_joint_driver" in status.name:
+                    return status.level[0] if isinstance(status.level, bytes) else status.level
+        return None
+
+    def zero_torque_since(self, t0: float) -> float | None:
+        """Receive time of the first state after `t0` with zero torque at every joint."""
+        for t, msg in self.states:
+            if t >= t0 and all(e == 0.0 for e in msg.effort):
+                return t
+        return None
+
+    def supervisor_faulted(self) -> bool:
+        st = self.probe.last_state
+        return st is not None and st.mode == 4
+
+    def call(self, srv_type: Any, name: str, request: Any) -> Any:
+        client = self.probe.node.create_client(srv_type, name)
+        self.wait(lambda: client.service_is_ready(), 10.0, f"{name} ready")
+        future = client.call_async(request)
+        self.wait(future.done, 10.0, f"the answer of {name}")
+        return future.result()
+
+
+#: Generous bounds for a shared test machine; the printed reaction times are the figures.
+REACTION_BOUND_S = 2.0
+
+
+def test_emergency_stop_service_is_zero_torque_at_once(group: Any, probe: Any) -> None:
+    from std_srvs.srv import Trigger
+
+    loop = Loop(group, probe)
+    t0 = time.monotonic()
+    res = loop.call(Trigger, interfaces.EMERGENCY_STOP, Trigger.Request())
+    assert res.success, res.message
+    loop.wait(lambda: loop.zero_torque_since(t0) is not None, 5.0, "zero torque")
+    t_zero = loop.zero_torque_since(t0)
+    assert t_zero is not None
+    loop.wait(loop.supervisor_faulted, 5.0, "the supervisor in FAULT")
+    t_fault = time.monotonic()
+    zero_ms, fault_ms = 1e3 * (t_zero - t0), 1e3 * (t_fault - t0)
+    print(f"e-stop service: zero torque after {zero_ms:.1f} ms (the service round trip "
+          f"included), supervisor FAULT after {fault_ms:.0f} ms")  # fmt: skip
+    assert t_zero - t0 < REACTION_BOUND_S
+    assert loop.driver_fault_code() == FaultCode.EMERGENCY_STOP.value
+    assert "emergency_stop" in probe.last_state.fault_reason
+
+
+def test_emergency_stop_button_latches_until_released(group: Any, probe: Any) -> None:
+    from std_msgs.msg import Bool
+    from std_srvs.srv import Trigger
+
+    from exo_core.ros.driver_safety import ESTOP_QOS
+
+    loop = Loop(group, probe)
+    button = probe.node.create_publisher(Bool, interfaces.EMERGENCY_STOP_STATE, ESTOP_QOS)
+    t0 = time.monotonic()
+    button.publish(Bool(data=True))
+    loop.wait(lambda: loop.zero_torque_since(t0) is not None, 5.0, "zero torque")
+    loop.wait(loop.supervisor_faulted, 5.0, "the supervisor in FAULT")
+    loop.wait(lambda: loop.driver_fault_code() == "emergency_stop", 5.0, "the e-stop fault")
+    # Still pressed: clear_fault is refused with the reason.
+    res = loop.call(Trigger, interfaces.DRIVER_CLEAR_FAULT, Trigger.Request())
+    assert not res.success and "still pressed" in res.message
+    button.publish(Bool(data=False))
+    loop.wait(
+        lambda: loop.call(Trigger, interfaces.DRIVER_CLEAR_FAULT, Trigger.Request()).success,
+        10.0,
+        "clear_fault accepted once released",
+    )
+
+
+def test_second_controller_is_a_fault_naming_both(group: Any, probe: Any) -> None:
+    loop = Loop(group, probe)
+    second = realtime(("exo_control", "impedance_controller"))
+    second = second.__class__(**{**second.__dict__, "name": "impedance_controller_2"})
+    t0 = time.monotonic()
+    group.start(second)
+    loop.wait(lambda: loop.driver_fault_code() == "second_source", 60.0, "second_source")
+    t_fault = time.monotonic()
+    loop.wait(lambda: loop.zero_torque_since(t_fault) is not None, 5.0, "zero torque")
+    loop.wait(loop.supervisor_faulted, 5.0, "the supervisor in FAULT")
+    after_ms = 1e3 * (t_fault - t0)
+    print(f"second controller: driver fault {after_ms:.0f} ms after its start (process "
+          "start and discovery included)")  # fmt: skip
+    reason = probe.last_state.fault_reason
+    assert "impedance_controller_2" in reason and "/impedance_controller" in reason, reason

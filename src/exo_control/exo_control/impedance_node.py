@@ -61,6 +61,8 @@ class ImpedanceControllerNode(Node):
         if mode not in ("lockstep", "realtime"):
             raise ConfigError(f"control_mode must be lockstep or realtime, not {mode!r}")
         self.lockstep = mode == "lockstep"
+        self.preferred_executor = ros_util.loop_executor(self.lockstep)  # run_node
+        self.joint_level = str(p("command_interface").value) == "joint_impedance"
         robot_file = str(p("robot_file").value)
         if not robot_file:
             raise ConfigError("parameter robot_file is required")
@@ -107,23 +109,45 @@ class ImpedanceControllerNode(Node):
             JointState,
             interfaces.JOINT_STATES if self.lockstep else interfaces.CONTROL_JOINT_STATES,
             self._on_state,
-            ros_util.LOOP_QOS,
+            ros_util.loop_sub_qos(self.lockstep),
         )
         self._ref_sub = self.create_subscription(
-            JointReference, interfaces.JOINT_REFERENCE, self._on_reference, ros_util.LOOP_QOS
+            JointReference,
+            interfaces.JOINT_REFERENCE,
+            self._on_reference,
+            ros_util.loop_sub_qos(self.lockstep),
         )
         state_timeout = self.controller.config.state_timeout_s
         self.create_timer(min(state_timeout / 2.0, 0.05), self._watchdog)
         self.create_timer(float(p("diagnostics_period_s").value), self._diagnose)
+        # One source per input (a second supervisor or driver) and no second controller.
+        self._state_topic = (
+            interfaces.JOINT_STATES if self.lockstep else interfaces.CONTROL_JOINT_STATES
+        )
+        self.second_sources: list[str] = []
+        self._source_watch = ros_util.SourceWatch(
+            self,
+            {
+                interfaces.JOINT_TORQUE_COMMAND: True,
+                self._state_topic: False,
+                interfaces.JOINT_REFERENCE: False,
+            },
+        )
+        self.create_timer(ros_util.SOURCE_CHECK_PERIOD_S, self._check_sources)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._msg = JointTorqueCommand(name=self.names)
         g = self.controller.gains
         self.get_logger().info(
-            f"{self.spec.name} ({self.model.chain.value} chain), {mode}: "
+            f"{self.spec.name} ({self.model.chain.value} chain), {mode}, "
+            f"{'joint-level' if self.joint_level else 'torque'} commands: "
             f"Kp={g.kp_nm_per_rad.tolist()} Kd={g.kd_nm_s_per_rad.tolist()} "
             f"limits={self.controller.config.torque_limits.max_torque_nm.tolist()} N·m"
         )
+        if not self.lockstep:  # on the loop's path: placed as the parameters ask
+            ros_util.apply_placement(
+                self, str(p("cpu_affinity").value), int(p("rt_priority").value)
+            )
 
     # -- parameters --------------------------------------------------------------------
 
@@ -252,6 +276,12 @@ class ImpedanceControllerNode(Node):
     def _compute(self, msg: JointState) -> None:
         stamp_ns = ros_util.stamp_ns(msg.header.stamp)
         now_s = stamp_ns * NS
+        if self.second_sources:
+            # Which of two sources is the real one cannot be told: no PD on either.
+            parts = self.controller.safe_output(ControlStatus.SAFE_OUTPUT)
+            self._last_state_stamp = msg.header.stamp
+            self._publish(parts, msg.header.stamp)
+            return
         try:
             q, qd = self._state_arrays(msg)
             ref_fresh = (
@@ -290,13 +320,15 @@ class ImpedanceControllerNode(Node):
         msg.effort_gravity = parts.gravity_nm.tolist()
         msg.saturated = [bool(s) for s in parts.saturated]
         msg.status = int(parts.status)
-        sp = parts.setpoint  # the same command at joint level (exo_core.control)
-        msg.position = sp.position_rad.tolist()
-        msg.velocity = sp.velocity_rad_s.tolist()
-        msg.stiffness = sp.stiffness_nm_per_rad.tolist()
-        msg.damping = sp.damping_nm_s_per_rad.tolist()
-        msg.effort_feedforward = sp.feedforward_nm.tolist()
-        msg.effort_limit = sp.effort_limit_nm.tolist()
+        if self.joint_level:
+            sp = parts.setpoint  # the same command at joint level (exo_core.control)
+            msg.position = sp.position_rad.tolist()
+            msg.velocity = sp.velocity_rad_s.tolist()
+            msg.stiffness = sp.stiffness_nm_per_rad.tolist()
+            msg.damping = sp.damping_nm_s_per_rad.tolist()
+            msg.effort_feedforward = sp.feedforward_nm.tolist()
+            msg.effort_limit = sp.effort_limit_nm.tolist()
+        # else: a pure torque command (the six arrays stay empty): the driver applies effort
         self.cmd_pub.publish(msg)
         self.counts["commands"] += 1
         self.counts["saturated"] += int(any(msg.saturated))
@@ -328,6 +360,15 @@ class ImpedanceControllerNode(Node):
             self._last_parts = parts
             self._publish(parts, self._last_state_stamp)
 
+    def _check_sources(self) -> None:
+        problems = self._source_watch.check()
+        changed = problems != self.second_sources
+        self.second_sources = problems
+        if problems and changed:
+            self.get_logger().error("second source: " + "; ".join(problems))
+        if changed:
+            self._diagnose()  # the supervisor faults on this ERROR at once
+
     def _diagnose(self) -> None:
         parts = self._last_parts
         level, message = ros_util.OK, parts.reason if parts is not None else "no state yet"
@@ -338,7 +379,11 @@ class ImpedanceControllerNode(Node):
             ControlStatus.REFERENCE_STALE,
         ):
             level = ros_util.WARN
-        values: dict[str, object] = dict(self.counts)
+        if self.second_sources:
+            level = ros_util.ERROR
+            message = "second source (PD off): " + "; ".join(self.second_sources)
+        values: dict[str, object] = {interfaces.DIAG_ROLE: interfaces.ROLE_CONTROLLER}
+        values.update(self.counts)
         values["last_refusal"] = self.last_refusal
         values["status"] = parts.status.name if parts is not None else "NO_STATE"
         stamp = self._last_state_stamp if self.lockstep and self._last_state_stamp else None
@@ -351,7 +396,11 @@ class ImpedanceControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of `ros2 run exo_control impedance_controller`."""
-    return ros_util.run_node(ImpedanceControllerNode, args)
+    return ros_util.run_node(
+        ImpedanceControllerNode,
+        args,
+        default_gc=ros_util.LOOP_GC,
+    )
 
 
 if __name__ == "__main__":

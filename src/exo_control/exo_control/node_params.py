@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Final
 
-from exo_core.params import ParamSpec
+from exo_core.params import PLACEMENT, ParamSpec
 
 #: Parameters of `impedance_controller`.
 IMPEDANCE_CONTROLLER: Final = (
@@ -23,6 +23,17 @@ IMPEDANCE_CONTROLLER: Final = (
         "lockstep",
         "lockstep or realtime",
         choices=("lockstep", "realtime"),
+    ),
+    ParamSpec(
+        "command_interface",
+        "joint_impedance",
+        (
+            "joint_impedance: the command carries setpoints, gains and the gravity "
+            "feedforward, and the driver closes Eq. 23 on its own newest state; torque: the "
+            "joint-level arrays left empty, the driver applies `effort` as computed on the "
+            "state it answers (the torque path of before, for comparison)"
+        ),
+        choices=("joint_impedance", "torque"),
     ),
     ParamSpec(
         "chain",
@@ -111,6 +122,7 @@ IMPEDANCE_CONTROLLER: Final = (
         "period of /diagnostics",
         range=(0.05, 60.0),
     ),
+    *PLACEMENT,
 )
 
 #: Parameters of `trajectory_supervisor`.
@@ -164,6 +176,7 @@ TRAJECTORY_SUPERVISOR: Final = (
         True,
         "enter FAULT on an ERROR diagnostic of the joint driver",
     ),
+    *PLACEMENT,
 )
 
 #: Parameters of `bag_recorder`.

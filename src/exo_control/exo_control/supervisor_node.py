@@ -20,6 +20,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 
 from exo_control.bringup import dds_env
 from exo_control.errors import ControlError
@@ -33,6 +34,7 @@ from exo_core.joints import JointOrder
 from exo_core.robot import load_robot
 from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
+from exo_core.ros.driver_safety import ESTOP_QOS
 from exo_msgs.msg import JointReference
 from exo_msgs.msg import SupervisorState as SupervisorStateMsg
 from exo_msgs.srv import SetMode
@@ -51,6 +53,7 @@ class TrajectorySupervisorNode(Node):
         if mode not in ("lockstep", "realtime"):
             raise ConfigError(f"control_mode must be lockstep or realtime, not {mode!r}")
         self.lockstep = mode == "lockstep"
+        self.preferred_executor = ros_util.loop_executor(self.lockstep)  # run_node
         robot_file = str(p("robot_file").value)
         if not robot_file:
             raise ConfigError("parameter robot_file is required")
@@ -89,13 +92,23 @@ class TrajectorySupervisorNode(Node):
             self, SupervisorStateMsg, interfaces.SUPERVISOR_STATE, ros_util.STATE_PUB_QOS
         )
         # Real time: the driver's control-rate states (it closes the law on every state).
+        self._state_topic = (
+            interfaces.JOINT_STATES if self.lockstep else interfaces.CONTROL_JOINT_STATES
+        )
         self.create_subscription(
             JointState,
-            interfaces.JOINT_STATES if self.lockstep else interfaces.CONTROL_JOINT_STATES,
+            self._state_topic,
             self._on_state,
-            ros_util.LOOP_QOS,
+            ros_util.loop_sub_qos(self.lockstep),
         )
         self.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, self._on_diagnostics, 10)
+        self.create_subscription(
+            Bool, interfaces.EMERGENCY_STOP_STATE, self._on_estop_state, ESTOP_QOS
+        )
+        self._source_watch = ros_util.SourceWatch(
+            self, {interfaces.JOINT_REFERENCE: True, self._state_topic: False}
+        )
+        self.create_timer(ros_util.SOURCE_CHECK_PERIOD_S, self._check_sources)
         self.create_service(SetMode, interfaces.SET_MODE, self._on_set_mode)
         self.diag_pub = ros_util.CountingPublisher(
             self, DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
@@ -105,6 +118,10 @@ class TrajectorySupervisorNode(Node):
         self._ref = JointReference(name=self.names)
         self._empty_ref = JointReference()
         self.get_logger().info(f"{spec.name}: IDLE; scenarios from {self.scenarios_dir}")
+        if not self.lockstep:  # on the loop's path: placed as the parameters ask
+            ros_util.apply_placement(
+                self, str(p("cpu_affinity").value), int(p("rt_priority").value)
+            )
 
     # -- joint states: one reference each -------------------------------------------------
 
@@ -272,17 +289,37 @@ class TrajectorySupervisorNode(Node):
             if status.level != DiagnosticStatus.ERROR:
                 continue
             values = {kv.key: kv.value for kv in status.values}
-            if values.get(interfaces.DIAG_ROLE) == interfaces.ROLE_JOINT_DRIVER:
+            if values.get(interfaces.DIAG_ROLE) in interfaces.LOOP_ROLES:
                 code = values.get(interfaces.DIAG_FAULT_CODE, "") or "error"
-                self.supervisor.fault(f"{status.name}: {code}: {status.message}")
-                if self._last_stamp is not None:
-                    self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
+                self._fault(f"{status.name}: {code}: {status.message}")
                 return
+
+    def _fault(self, reason: str) -> None:
+        """FAULT now, and say so at once (not at the next state)."""
+        if self.supervisor.mode is Mode.FAULT:
+            return
+        self.supervisor.fault(reason)
+        self.get_logger().error(f"FAULT: {reason}")
+        if self._last_stamp is not None:
+            self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
+
+    def _on_estop_state(self, msg: Bool) -> None:
+        if msg.data:
+            self._fault("emergency stop (button pressed)")
+
+    def _check_sources(self) -> None:
+        problems = self._source_watch.check()
+        if problems:
+            self._fault("second source: " + "; ".join(problems))
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of `ros2 run exo_control trajectory_supervisor`."""
-    return ros_util.run_node(TrajectorySupervisorNode, args)
+    return ros_util.run_node(
+        TrajectorySupervisorNode,
+        args,
+        default_gc=ros_util.LOOP_GC,
+    )
 
 
 if __name__ == "__main__":

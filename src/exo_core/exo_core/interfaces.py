@@ -150,6 +150,13 @@ DRIVER_TIMING_REPORT: Final = "/exo/driver/timing_report"
 RECORDER_START: Final = "/exo/recorder/start"
 RECORDER_STOP: Final = "/exo/recorder/stop"
 RECORDER_SPLIT: Final = "/exo/recorder/split"
+#: std_srvs/Trigger on every joint driver: a latched EMERGENCY_STOP fault at once (zero
+#: torque from the next control period); only clear_fault leaves it.
+EMERGENCY_STOP: Final = "/exo/emergency_stop"
+#: std_msgs/Bool an e-stop button (or its bridge) publishes, True while pressed: every
+#: driver latches EMERGENCY_STOP on True and refuses clear_fault until it reads False;
+#: the supervisor goes to FAULT.
+EMERGENCY_STOP_STATE: Final = "/exo/emergency_stop/state"
 #: Each node's own TopicStatus service (expands to /<node>/topic_status).
 TOPIC_STATUS: Final = "~/topic_status"
 
@@ -160,6 +167,10 @@ NS_PER_S: Final = 1_000_000_000
 #: KeyValue key naming what a status reports on; a joint driver sets ROLE_JOINT_DRIVER.
 DIAG_ROLE: Final = "role"
 ROLE_JOINT_DRIVER: Final = "joint_driver"
+#: The impedance controller's role: the supervisor faults on its ERROR too.
+ROLE_CONTROLLER: Final = "controller"
+#: Roles whose ERROR status takes the supervisor to FAULT (the loop's nodes below it).
+LOOP_ROLES: Final = frozenset({ROLE_JOINT_DRIVER, ROLE_CONTROLLER})
 #: KeyValue key of a latched fault's code (exo_core.safety.latch.FaultCode values); empty
 #: while none is latched.
 DIAG_FAULT_CODE: Final = "fault_code"

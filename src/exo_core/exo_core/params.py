@@ -181,3 +181,28 @@ def markdown_table(specs: Sequence[ParamSpec]) -> str:
             f"{'no' if s.read_only else 'yes'} | {s.description} |"
         )
     return "\n".join(lines) + "\n"
+
+
+#: Thread placement of a node on the real-time loop's path (realtime only; applied with
+#: `exo_core.rt` where the process is permitted, one WARN where not).
+PLACEMENT: Final = (
+    ParamSpec(
+        "cpu_affinity",
+        "",
+        (
+            "realtime: CPUs of every thread of the process (taskset -c list, e.g. '0' or "
+            "'0-1'; a driver's control loop has its own); '' = inherit. Applied when "
+            "permitted, logged when not"
+        ),
+    ),
+    ParamSpec(
+        "rt_priority",
+        0,
+        (
+            "realtime: SCHED_FIFO priority of the process's main (executor) thread; the "
+            "middleware's and libraries' threads keep normal scheduling, a driver's control "
+            "loop has its own; 0 = normal scheduling. Applied when permitted, logged when not"
+        ),
+        range=(0, 98),
+    ),
+)

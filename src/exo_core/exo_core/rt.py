@@ -85,21 +85,27 @@ def place_threads(
 ) -> dict[str, object]:
     """Place every thread of the process (empty CPUs or priority 0: leave as is).
 
-    The loop thread `loop_tid` goes on `loop_cpus` at `loop_rt_priority`, all others on
-    `cpus` at `rt_priority`.
+    The loop thread `loop_tid` goes on `loop_cpus` at `loop_rt_priority`; the main thread
+    (the node's executor) on `cpus` at `rt_priority`; every other thread (the middleware's,
+    a math library's pool) on `cpus` at normal scheduling. Those threads are not ours to
+    make real-time: one of Fast DDS's, at SCHED_FIFO, kept its CPU for 0.33 s while a new
+    participant was discovered, and every thread placed there with it stood still
+    (docs/LOOP_TIMING.md).
 
     Returns:
         The request and the `errors` list (one line per refusal), as plain JSON types.
     """
     errors: list[str] = []
+    main_tid = threading.main_thread().native_id
     for tid in thread_ids():
-        is_loop = tid == loop_tid
-        errors += set_thread_placement(
-            tid, loop_cpus if is_loop else cpus, loop_rt_priority if is_loop else rt_priority
-        )
+        if tid == loop_tid:
+            errors += set_thread_placement(tid, loop_cpus, loop_rt_priority)
+        else:
+            errors += set_thread_placement(tid, cpus, rt_priority if tid == main_tid else 0)
     return {
         "cpu_affinity": sorted(cpus),
         "rt_priority": rt_priority,
+        "rt_priority_threads": "main (executor) thread only",
         "loop_cpu_affinity": sorted(loop_cpus),
         "loop_rt_priority": loop_rt_priority,
         "errors": errors,

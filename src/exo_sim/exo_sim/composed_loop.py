@@ -110,10 +110,11 @@ def main(args: list[str] | None = None) -> int:
     nodes: list[Node] = []
     code = 0
     try:
-        name, executor_factory = ros_util.executor_from_env()
         classes = _node_classes()
         for node_name in selected_nodes():
             nodes.append(classes[node_name]())
+        preferred = str(getattr(nodes[0], "preferred_executor", "single"))
+        name, executor_factory = ros_util.executor_from_env(default=preferred)
         executor = executor_factory()
         for node in nodes:
             executor.add_node(node)
@@ -123,7 +124,7 @@ def main(args: list[str] | None = None) -> int:
                 f"composed_loop: ignored {dropped}: each node keeps its own name "
                 "(rename one with -r <node>:__node:=<name>)"
             )
-        gc_mode = ros_util.tune_gc_from_env()
+        gc_mode = ros_util.tune_gc_from_env(ros_util.LOOP_GC)
         logger.info(
             f"composed_loop: {', '.join(n.get_name() for n in nodes)} in one process "
             f"on the {name} executor (gc {gc_mode})"

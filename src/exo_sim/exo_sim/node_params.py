@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Final
 
-from exo_core.params import ParamSpec
+from exo_core.params import PLACEMENT, ParamSpec
 
 #: Parameters of `sim_joint_driver`.
 SIM_JOINT_DRIVER: Final = (
@@ -165,37 +165,19 @@ SIM_JOINT_DRIVER: Final = (
         ),
         range=(0, 1000),
     ),
-    ParamSpec(
-        "cpu_affinity",
-        "",
-        (
-            "CPUs of every thread of the process (taskset -c list, e.g. '0' or '0-1'); '' = "
-            "inherit. "
-            "Applied when permitted, logged when not"
-        ),
-    ),
-    ParamSpec(
-        "rt_priority",
-        0,
-        (
-            "SCHED_FIFO priority of every thread but the simulation loop (executor, DDS); 0 ="
-            " normal "
-            "scheduling. Applied when permitted, logged when not"
-        ),
-        range=(0, 98),
-    ),
+    # cpu_affinity and rt_priority: every thread but the simulation loop (executor, DDS)
+    *PLACEMENT,
     ParamSpec(
         "loop_cpu_affinity",
         "",
-        "CPUs of the simulation-loop thread; '' = as cpu_affinity",
+        "realtime: CPUs of the simulation-loop thread; '' = as cpu_affinity",
     ),
     ParamSpec(
         "loop_rt_priority",
         0,
         (
-            "SCHED_FIFO priority of the simulation-loop thread; 0 = normal scheduling. "
-            "Applied when "
-            "permitted, logged when not"
+            "realtime: SCHED_FIFO priority of the simulation-loop thread; 0 = normal "
+            "scheduling. Applied when permitted, logged when not"
         ),
         range=(0, 98),
     ),

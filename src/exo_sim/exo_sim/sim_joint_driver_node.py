@@ -51,6 +51,7 @@ from exo_core.joints import JointOrder
 from exo_core.robot import LegModel, load_robot
 from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
+from exo_core.ros.driver_safety import DriverSafety
 from exo_core.safety.latch import FaultCode
 from exo_core.safety.timing import LockstepClock
 from exo_msgs.msg import JointTorqueCommand
@@ -139,6 +140,7 @@ class SimJointDriver(LifecycleNode):
         self._config_error: ExoError | None = None
         self._state_msg = JointState()
         self._lifecycle = "unconfigured"  # rclpy has no public getter of the state
+        self.preferred_executor = ros_util.loop_executor(self._lockstep_param())  # run_node
 
         loop_qos = ros_util.loop_pub_qos(self._lockstep_param())
         self._stopping = threading.Event()
@@ -154,7 +156,9 @@ class SimJointDriver(LifecycleNode):
         self.control_state_pub = (
             None
             if self._lockstep_param()
-            else self.create_publisher(JointState, interfaces.CONTROL_JOINT_STATES, loop_qos)
+            else self.create_publisher(
+                JointState, interfaces.CONTROL_JOINT_STATES, ros_util.REALTIME_LOOP_SUB_QOS
+            )
         )
         self._control_every = int(self.get_parameter("control_state_decimation").value)
         self._since_control = 0
@@ -162,7 +166,10 @@ class SimJointDriver(LifecycleNode):
             self, ros_util.DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
         )
         self.create_subscription(
-            JointTorqueCommand, interfaces.JOINT_TORQUE_COMMAND, self._on_command, ros_util.LOOP_QOS
+            JointTorqueCommand,
+            interfaces.JOINT_TORQUE_COMMAND,
+            self._on_command,
+            ros_util.loop_sub_qos(self._lockstep_param()),
         )
         self.create_service(Trigger, interfaces.DRIVER_RESET, self._on_reset)
         self.create_service(Trigger, interfaces.DRIVER_CLEAR_FAULT, self._on_clear_fault)
@@ -172,6 +179,11 @@ class SimJointDriver(LifecycleNode):
             self, [p for p in (self.state_pub, self.clock_pub, self.diag_pub) if p is not None]
         )
         self.create_timer(float(self.get_parameter("diagnostics_period_s").value), self._diagnose)
+        # E-stop and single source (exo_core.ros.driver_safety): what every driver serves.
+        own = [interfaces.JOINT_STATES]
+        if self.control_state_pub is not None:
+            own.append(interfaces.CONTROL_JOINT_STATES)
+        self.safety = DriverSafety(self, lambda: self.loop, own, [interfaces.JOINT_TORQUE_COMMAND])
 
         if bool(self.get_parameter("autostart").value):
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -265,6 +277,7 @@ class SimJointDriver(LifecycleNode):
         self.order = JointOrder(self.joints.names)
         self._state_msg = JointState(name=self.joints.names)
         self.loop = DriverLoop(config, self.joints, self._publish_state, self.get_logger())
+        self.loop.on_fault = lambda _fault: self._diagnose()  # the supervisor hears it at once
         self.get_logger().info(
             f"{spec.name}: {'lockstep' if lockstep else 'realtime'}, period "
             f"{period_s * 1e3:.3f} ms, {plant_config.substeps} substeps, torque limits "
@@ -278,7 +291,12 @@ class SimJointDriver(LifecycleNode):
         self.loop.restart()
         self._thread = threading.Thread(target=self.loop.run, name="driver-loop", daemon=True)
         self._thread.start()
-        self.placement = self._apply_thread_placement(self._thread)
+        if self.loop.config.lockstep:
+            # Lockstep waits on the controller every period: priority buys nothing there
+            # and would only take CPU from the processes the loop waits for.
+            self.placement = {"errors": [], "applied": "no (lockstep)"}
+        else:
+            self.placement = self._apply_thread_placement(self._thread)
         self._lifecycle = "active"
         return super().on_activate(state)
 
@@ -310,6 +328,15 @@ class SimJointDriver(LifecycleNode):
     # -- the loop's sink and the command subscription ------------------------------------
 
     def _publish_state(self, stamp_ns: int, tau_applied: FloatArray) -> None:
+        try:
+            self._publish_state_now(stamp_ns, tau_applied)
+        except Exception:
+            if self.context.ok():
+                raise
+            # Ctrl-C or SIGTERM shut the context down under the loop thread before close()
+            # stopped it: the end of the run, not a loop that died.
+
+    def _publish_state_now(self, stamp_ns: int, tau_applied: FloatArray) -> None:
         joints = self.joints
         if joints is None:
             return
@@ -363,6 +390,10 @@ class SimJointDriver(LifecycleNode):
     def _on_clear_fault(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         if self.loop is None:
             return self._not_configured(res)
+        refusal = self.safety.clear_refusal()
+        if refusal:
+            res.success, res.message = False, f"clear_fault refused: {refusal}"
+            return res
         fault = self.loop.clear_fault()
         res.success = True
         res.message = f"cleared: {fault.code.value}: {fault.reason}" if fault else "no fault"
@@ -384,7 +415,7 @@ class SimJointDriver(LifecycleNode):
         summary: dict[str, object] = {
             "node": self.get_fully_qualified_name(),
             "pid": os.getpid(),
-            "executor": os.environ.get(ros_util.EXECUTOR_ENV, "single") or "single",
+            "executor": ros_util.executor_from_env(default=self.preferred_executor)[0],
             "placement": self.placement,
         }
         if self.loop is not None:
@@ -472,7 +503,11 @@ class SimJointDriver(LifecycleNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of `ros2 run exo_sim sim_joint_driver`."""
-    return ros_util.run_node(SimJointDriver, args)
+    return ros_util.run_node(
+        SimJointDriver,
+        args,
+        default_gc=ros_util.LOOP_GC,
+    )
 
 
 if __name__ == "__main__":

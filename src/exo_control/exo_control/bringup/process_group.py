@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import subprocess
 import threading
@@ -130,6 +131,25 @@ class ManagedProcess:
         return self.popen.poll()
 
 
+#: util-linux's setpriv, which sets the parent-death signal of the command it execs.
+SETPRIV = shutil.which("setpriv")
+_warned_no_setpriv = False
+
+
+def _with_parent_death_signal(cmd: list[str], sink: TextIO) -> list[str]:
+    """`cmd` run under `setpriv --pdeathsig INT` (a WARN, once, where setpriv is missing)."""
+    global _warned_no_setpriv
+    if SETPRIV is None:
+        if not _warned_no_setpriv:
+            _warned_no_setpriv = True
+            sink.write(
+                "[bringup] WARNING: setpriv (util-linux) not found: nodes outlive a killed "
+                "bringup\n"
+            )
+        return cmd
+    return [SETPRIV, "--pdeathsig", "INT", "--", *cmd]
+
+
 class ProcessGroup:
     """Node processes started in order and stopped in reverse order.
 
@@ -155,10 +175,17 @@ class ProcessGroup:
         self.exit_codes: dict[str, int] = {}
 
     def start(self, spec: NodeSpec, extra_args: Sequence[str] = ()) -> ManagedProcess:
-        """Start one node in its own session (so a terminal's Ctrl-C reaches us first)."""
+        """Start one node in its own session (so a terminal's Ctrl-C reaches us first).
+
+        The node gets SIGINT when this process dies (PR_SET_PDEATHSIG, set by util-linux
+        `setpriv` just before it execs the node), so a bringup killed with SIGKILL leaves no
+        node running: each shuts down as on Ctrl-C (the driver to zero torque, the recorder
+        closing its bag). The signal is tied to the thread that starts the node: call this
+        from a thread that lives as long as the group (the bringup's main thread).
+        """
         if any(p.spec.name == spec.name for p in self.processes):
             raise BringupError(f"a node named '{spec.name}' is already running in this group")
-        cmd = spec.command(self._env) + list(extra_args)
+        cmd = _with_parent_death_signal(spec.command(self._env) + list(extra_args), self._sink)
         log_file: TextIO | None = None
         if self._log_dir is not None:
             self._log_dir.mkdir(parents=True, exist_ok=True)

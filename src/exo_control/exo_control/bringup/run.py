@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import signal
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -205,7 +207,11 @@ class GraphProbe:
         from exo_msgs.srv import SetMode
 
         if not rclpy.ok():
-            rclpy.init(args=[])
+            # No rclpy signal handlers: Ctrl-C is Python's KeyboardInterrupt, which the
+            # bringup turns into an orderly stop (rclpy's would shut the probe down under it).
+            from rclpy.signals import SignalHandlerOptions
+
+            rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self._rclpy = rclpy
         self.node = rclpy.create_node(name)
         self.executor = SingleThreadedExecutor()
@@ -740,9 +746,24 @@ def parse_args(argv: Sequence[str] | None) -> RunOptions:
     )
 
 
+class _TerminatedError(Exception):
+    """SIGTERM reached the bringup: stop the graph in order, as on Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _TerminatedError
+
+
 def run(options: RunOptions) -> int:
-    """Bring up, play, stop, analyse; return the process exit code."""
+    """Bring up, play, stop, analyse; return the process exit code.
+
+    Ctrl-C gives 130 and SIGTERM 143, after the graph stopped in order and the bag was
+    closed (no analysis of an interrupted run); SIGKILL leaves the nodes to their
+    parent-death signal (`process_group`).
+    """
     status = 0
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
     bringup = Bringup(options)
     print(
         f"[bringup] graph '{bringup.graph.name}', robot {bringup.robot_file.name}, "
@@ -764,11 +785,22 @@ def run(options: RunOptions) -> int:
     except KeyboardInterrupt:
         print("[bringup] interrupted", flush=True)
         status = 130
+    except _TerminatedError:
+        print("[bringup] terminated (SIGTERM)", flush=True)
+        status = 143
     except (BringupError, ConfigError) as exc:
         print(f"[bringup] error: {exc}", file=sys.stderr, flush=True)
         status = 1
     finally:
-        codes = bringup.stop()
+        # A second Ctrl-C must not abandon the stop half-way (nodes are in their own
+        # sessions: the terminal's signal reaches only us); the group escalates by itself.
+        main_thread = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+        try:
+            codes = bringup.stop()
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
         for name, code in codes.items():
             print(f"[bringup] {name} exited with code {code}", flush=True)
         if status == 0 and any(code != 0 for code in codes.values()):

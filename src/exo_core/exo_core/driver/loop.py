@@ -233,6 +233,9 @@ class DriverLoop:
         self._clock = clock
         self._sleep_until = sleep_until
         self.latch = FaultLatch()
+        #: Called once with each fault that latches, from the thread that latched it (the
+        #: node publishes its diagnostic at once); it must not block.
+        self.on_fault: Callable[[Fault], None] | None = None
         self.monitor = StreakCountingMonitor(
             config.period_s,
             config.max_consecutive_misses,
@@ -327,6 +330,11 @@ class DriverLoop:
             if fault is not None:
                 self.report.fault(fault, self.monitor.counters().periods)
             self._log.error(f"safety fault: {code.value}: {reason}; holding zero torque")
+            if fault is not None and self.on_fault is not None:
+                try:
+                    self.on_fault(fault)
+                except Exception as exc:  # reporting must never undo the safe state
+                    self._log.error(f"on_fault callback failed: {exc!r}")
 
     def clear_fault(self) -> Fault | None:
         """Clear the latched fault; return it (None if there was none).

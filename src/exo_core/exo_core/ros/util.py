@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from exo_core import interfaces
+from exo_core import interfaces, rt
 from exo_core.errors import ConfigError, ExoError
 
 #: Benchmark knob (bench/loop_timing.py --sub-depth, docs/LOOP_TIMING.md): the depth of
@@ -72,6 +72,26 @@ EVENTS_PUB_QOS = QoSProfile(
 )
 
 
+#: QoS of the loop's subscriptions in real time: best effort, newest only. A reliable
+#: reader delivers in order, so one sample lost on the way (a full shared-memory queue
+#: while the graph starts) holds every later one back until the writer repairs it: the
+#: controller then saw no state for 100 to 350 ms, the driver's setpoint expired and the
+#: walk faulted right after start. Best effort hands over the newest sample there is; the
+#: recorder's own reliable readers still get every one (docs/LOOP_TIMING.md).
+REALTIME_LOOP_SUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+
+
+def loop_sub_qos(lockstep: bool) -> QoSProfile:
+    """QoS of a loop topic's subscription: reliable in lockstep, best effort in real time.
+
+    Lockstep answers every state; real time wants the newest sample, never held back by
+    a lost one.
+    """
+    return LOOP_QOS if lockstep else REALTIME_LOOP_SUB_QOS
+
+
 def loop_pub_qos(lockstep: bool) -> QoSProfile:
     """QoS of a loop topic's publisher: blocking KEEP_ALL in lockstep, deep KEEP_LAST else."""
     return LOCKSTEP_LOOP_PUB_QOS if lockstep else REALTIME_LOOP_PUB_QOS
@@ -83,13 +103,31 @@ WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 STALE = DiagnosticStatus.STALE
 
-#: Environment variable choosing the executor of `run_node` (bench/loop_timing.py):
-#: `single` (SingleThreadedExecutor, the default) or `events`
-#: (rclpy.experimental.EventsExecutor, driven by spin_once: its spin() busy-loops).
+#: Environment variable overriding the executor of `run_node` (bench/loop_timing.py):
+#: `single` (SingleThreadedExecutor) or `events` (rclpy.experimental.EventsExecutor,
+#: driven by spin_once: its spin() busy-loops). Unset: the node's own default.
 EXECUTOR_ENV = "EXO_EXECUTOR"
+#: The executor of the loop's nodes in real time. The EventsExecutor would serve a
+#: message for about half the CPU of the SingleThreadedExecutor (whose Python wait-set
+#: rebuild is most of a callback's cost at 1 kHz), but with this rclpy it stopped
+#: delivering for 100 to 350 ms a few seconds after start in one run of four to eight
+#: (the driver's setpoint expired); with the SingleThreadedExecutor 10 of 10 runs were
+#: clean (docs/TOOLCHAIN.md, docs/LOOP_TIMING.md). `EXO_EXECUTOR=events` still selects it.
+LOOP_EXECUTOR = "single"
+
+
+def loop_executor(lockstep: bool) -> str:
+    """The `preferred_executor` of a node on the loop: LOOP_EXECUTOR in real time."""
+    return "single" if lockstep else LOOP_EXECUTOR
+
+
+#: The garbage-collector mode of the loop's nodes: `freeze` once built, so that a
+#: full collection never re-scans the start-up heap (models, modules): unfrozen, the
+#: first one stalled a node for tens of ms right after start (docs/LOOP_TIMING.md).
+LOOP_GC = "freeze"
 #: Environment variable: `freeze` runs gc.freeze() once the node is built, so the
 #: cyclic garbage collector stops re-scanning the start-up objects (models, modules);
-#: `off` disables it. Unset: Python's default.
+#: `off` disables it; `default` is Python's. Unset: the node's own default.
 GC_ENV = "EXO_GC"
 #: Environment variable: the interpreter's GIL switch interval, s (sys.setswitchinterval;
 #: Python's default 0.005). A thread woken from a sleep waits up to this long for the GIL
@@ -131,13 +169,15 @@ def diagnostic(
     return array
 
 
-def executor_from_env(value: str | None = None) -> tuple[str, Callable[[], Any]]:
-    """The executor named by `value` (default: $EXO_EXECUTOR), as (name, factory).
+def executor_from_env(
+    value: str | None = None, default: str = "single"
+) -> tuple[str, Callable[[], Any]]:
+    """The executor named by `value` (else $EXO_EXECUTOR, else `default`), as (name, factory).
 
     Raises:
         ConfigError: On an unknown name.
     """
-    name = (os.environ.get(EXECUTOR_ENV, "") if value is None else value).strip() or "single"
+    name = (os.environ.get(EXECUTOR_ENV, "") if value is None else value).strip() or default
     if name == "single":
         return name, SingleThreadedExecutor
     if name == "events":
@@ -168,8 +208,8 @@ def spin(executor: Any) -> None:
             raise
 
 
-def tune_gc_from_env() -> str:
-    """Apply $EXO_GC and $EXO_SWITCH_INTERVAL_S once the nodes are built.
+def tune_gc_from_env(default: str = "") -> str:
+    """Apply $EXO_GC (else `default`) and $EXO_SWITCH_INTERVAL_S once the nodes are built.
 
     Returns:
         The GC mode: `freeze`, `off` or `default`.
@@ -186,7 +226,9 @@ def tune_gc_from_env() -> str:
         if not 1e-6 <= interval_s <= 0.1:
             raise ConfigError(f"{SWITCH_INTERVAL_ENV}={interval!r}: expected 1e-6 .. 0.1 s")
         sys.setswitchinterval(interval_s)
-    value = os.environ.get(GC_ENV, "").strip()
+    value = os.environ.get(GC_ENV, "").strip() or default
+    if value == "default":
+        value = ""
     if value == "freeze":
         gc.collect()
         gc.freeze()
@@ -195,8 +237,84 @@ def tune_gc_from_env() -> str:
         gc.freeze()
         gc.disable()
     elif value:
-        raise ConfigError(f"{GC_ENV}={value!r}: expected 'freeze', 'off' or unset")
+        raise ConfigError(f"{GC_ENV}={value!r}: expected 'default', 'freeze', 'off' or unset")
     return value or "default"
+
+
+#: Period of the single-source check of the loop's topics, s.
+SOURCE_CHECK_PERIOD_S = 0.2
+
+
+def extra_publishers(node: Node, topics: Mapping[str, bool]) -> list[str]:
+    """Loop topics with a publisher too many, each as 'topic: node, node'.
+
+    `topics` maps each topic to whether `node` itself publishes it (then it must be the
+    only publisher) or not (then there must be at most one). A refusal names every
+    publishing node, so that the intruder can be found.
+    """
+    me = (node.get_name(), node.get_namespace())
+    problems = []
+    for topic, own in topics.items():
+        infos = node.get_publishers_info_by_topic(topic)
+        others = [i for i in infos if (i.node_name, i.node_namespace) != me]
+        if len(others) > (0 if own else 1):
+            names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+            problems.append(f"{topic}: {len(infos)} publishers ({', '.join(names)})")
+    return problems
+
+
+#: The node name DDS reports for an endpoint whose participant it has not matched yet.
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
+
+
+class SourceWatch:
+    """`extra_publishers` checked periodically, waiting a little for unknown node names.
+
+    An endpoint is often discovered before the node that owns it: the name is then
+    unknown for a round or two. The check waits up to `max_defer` rounds for it, so that
+    the fault names the intruder, and then reports what it knows.
+    """
+
+    def __init__(self, node: Node, topics: Mapping[str, bool], max_defer: int = 5) -> None:
+        self._node = node
+        self._topics = dict(topics)
+        self._max_defer = max_defer
+        self._deferred = 0
+
+    def check(self) -> list[str]:
+        """The problems now ('topic: n publishers (names)'); empty while none, or deferring."""
+        problems = extra_publishers(self._node, self._topics)
+        if any(UNKNOWN_NODE_NAME in p for p in problems) and self._deferred < self._max_defer:
+            self._deferred += 1
+            return []
+        self._deferred = 0
+        return problems
+
+
+def apply_placement(node: Node, cpu_list: str, rt_priority: int) -> dict[str, object]:
+    """Place every thread of this process (`exo_core.rt`), logging what was and was not.
+
+    For a real-time node's executor and DDS threads; call it once they exist (the end of
+    the node's constructor). Nothing is applied for '' and 0.
+
+    Raises:
+        ConfigError: On a malformed CPU list.
+    """
+    try:
+        cpus = rt.parse_cpu_list(cpu_list)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    if not cpus and rt_priority <= 0:
+        return {"errors": []}
+    placement = rt.place_threads(0, cpus, rt_priority, cpus, 0)
+    errors: list[str] = placement["errors"]  # type: ignore[assignment]
+    if errors:
+        node.get_logger().warning(f"thread placement not applied: {rt.summarize_errors(errors)}")
+    node.get_logger().info(
+        f"thread placement: CPUs {sorted(cpus) or 'inherited'}, SCHED_FIFO "
+        f"{rt_priority or 'off'}" + (" (with errors)" if errors else "")
+    )
+    return placement
 
 
 def run_node(
@@ -204,11 +322,14 @@ def run_node(
     args: list[str] | None = None,
     executor_factory: Callable[[], Any] | None = None,
     config_errors: tuple[type[Exception], ...] = (ExoError,),
+    default_gc: str = "",
 ) -> int:
     """The standard `main()`: init, build the node, spin, shut down cleanly.
 
-    The executor is `executor_factory` if given, else the one $EXO_EXECUTOR names
-    (SingleThreadedExecutor when unset); $EXO_GC tunes the garbage collector.
+    The executor is `executor_factory` if given, else the one $EXO_EXECUTOR names, else
+    the node's `preferred_executor` attribute (`single` or `events`; a real-time loop node
+    prefers LOOP_EXECUTOR), else the SingleThreadedExecutor; $EXO_GC (else `default_gc`)
+    tunes the garbage collector.
     A configuration error raised while building the node is printed in one line and
     gives exit code 2; Ctrl-C or an external shutdown gives 0.
     """
@@ -216,12 +337,13 @@ def run_node(
     node: Node | None = None
     code = 0
     try:
-        if executor_factory is None:
-            _, executor_factory = executor_from_env()
         node = factory()
+        if executor_factory is None:
+            preferred = str(getattr(node, "preferred_executor", "single"))
+            _, executor_factory = executor_from_env(default=preferred)
         executor = executor_factory()
         executor.add_node(node)
-        tune_gc_from_env()
+        tune_gc_from_env(default_gc)
         spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

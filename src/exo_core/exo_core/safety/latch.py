@@ -30,6 +30,10 @@ class FaultCode(enum.Enum):
     """The simulation produced a non-finite state."""
     LOOP_DIED = "loop_died"
     """The control thread raised."""
+    EMERGENCY_STOP = "emergency_stop"
+    """The e-stop service was called or the e-stop state read True."""
+    SECOND_SOURCE = "second_source"
+    """A topic that must have one publisher has more (a second controller or driver)."""
 
 
 @dataclass(frozen=True)
