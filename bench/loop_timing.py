@@ -547,7 +547,7 @@ class Bench:
 
     def describe(self) -> dict[str, Any]:
         a = self.args
-        return {"executor": a.executor or "events (the nodes' own)", "composed": a.composed,
+        return {"executor": a.executor or "the nodes' own (single)", "composed": a.composed,
                 "composed_pair": a.composed_pair, "affinity": a.affinity,
                 "rt": a.rt, "gc": a.gc, "switch_interval_s": a.switch_interval,
                 "sub_depth": a.sub_depth, "latch": a.latch,
