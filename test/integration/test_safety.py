@@ -116,7 +116,7 @@ class Loop:
         )
         self.specs = [
             realtime(("exo_sim", "sim_joint_driver"), **RELAXED),
-            NODES[("exo_control", "trajectory_supervisor")],
+            realtime(("exo_control", "trajectory_supervisor")),
             realtime(("exo_control", "impedance_controller")),
         ]
         for spec in self.specs:
@@ -259,3 +259,32 @@ def test_second_controller_is_a_fault_naming_both(group: Any, probe: Any) -> Non
           "start and discovery included)")  # fmt: skip
     reason = probe.last_state.fault_reason
     assert "impedance_controller_2" in reason and "/impedance_controller" in reason, reason
+
+
+def test_dead_driver_is_a_fault_within_its_timeout(group: Any, probe: Any) -> None:
+    loop = Loop(group, probe)
+    t0 = time.monotonic()
+    group.kill("sim_joint_driver")
+    loop.wait(loop.supervisor_faulted, 10.0, "the supervisor in FAULT")
+    after_s = time.monotonic() - t0
+    print(f"driver killed: supervisor FAULT after {after_s:.2f} s (driver_silence_s 0.5)")
+    assert "silent" in probe.last_state.fault_reason, probe.last_state.fault_reason
+    assert after_s < 0.5 + REACTION_BOUND_S
+
+
+def test_a_closed_gate_is_not_a_silent_driver(group: Any, probe: Any) -> None:
+    from std_srvs.srv import SetBool
+
+    loop = Loop(group, probe)
+    assert loop.call(SetBool, interfaces.DRIVER_GATE, SetBool.Request(data=False)).success
+    _spin_for(probe, 1.5)  # three times driver_silence_s without a state, on purpose
+    assert not loop.supervisor_faulted(), probe.last_state.fault_reason
+    assert loop.call(SetBool, interfaces.DRIVER_GATE, SetBool.Request(data=True)).success
+    _spin_for(probe, 1.0)
+    assert not loop.supervisor_faulted(), probe.last_state.fault_reason
+
+
+def _spin_for(probe: Any, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        probe.spin(0.05)

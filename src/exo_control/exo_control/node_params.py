@@ -176,6 +176,24 @@ TRAJECTORY_SUPERVISOR: Final = (
         True,
         "enter FAULT on an ERROR diagnostic of the joint driver",
     ),
+    ParamSpec(
+        "driver_silence_s",
+        0.5,
+        (
+            "realtime: wall time without a joint state, in a mode that streams (HOLD, "
+            "STEP_TEST, WALK), after which the driver counts as dead: FAULT"
+        ),
+        range=(0.01, 60.0),
+    ),
+    ParamSpec(
+        "lockstep_driver_silence_s",
+        30.0,
+        (
+            "lockstep: the same, in wall time (each state waits for the whole graph, and a "
+            "loaded machine is slow, not dead)"
+        ),
+        range=(0.1, 600.0),
+    ),
     *PLACEMENT,
 )
 

@@ -13,6 +13,7 @@ fault); publishes /exo/joint_reference (exo_msgs/JointReference), /exo/superviso
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
 
@@ -105,6 +106,13 @@ class TrajectorySupervisorNode(Node):
         self.create_subscription(
             Bool, interfaces.EMERGENCY_STOP_STATE, self._on_estop_state, ESTOP_QOS
         )
+        # Liveness of the driver: a mode that streams with no state for this long is FAULT.
+        self._silence_s = float(
+            p("lockstep_driver_silence_s" if self.lockstep else "driver_silence_s").value
+        )
+        self._last_state_wall: float | None = None
+        self._driver_gate_closed = False
+        self.create_timer(min(self._silence_s / 4.0, 0.1), self._check_driver_alive)
         self._source_watch = ros_util.SourceWatch(
             self, {interfaces.JOINT_REFERENCE: True, self._state_topic: False}
         )
@@ -134,6 +142,7 @@ class TrajectorySupervisorNode(Node):
             self.supervisor.fault(f"bad joint state: {exc}")
             sample = None
         self._last_stamp = msg.header.stamp
+        self._last_state_wall = time.monotonic()
         if sample is None:
             out = self._empty_ref
         else:
@@ -281,6 +290,13 @@ class TrajectorySupervisorNode(Node):
         )
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if values.get(interfaces.DIAG_ROLE) == interfaces.ROLE_JOINT_DRIVER:
+                closed = values.get(interfaces.DIAG_GATE) == "closed"
+                if self._driver_gate_closed and not closed:
+                    self._last_state_wall = time.monotonic()  # silence counts from reopening
+                self._driver_gate_closed = closed
         if not self.fault_on_driver_error:
             return
         if self.supervisor.mode is Mode.FAULT:
@@ -302,6 +318,19 @@ class TrajectorySupervisorNode(Node):
         self.get_logger().error(f"FAULT: {reason}")
         if self._last_stamp is not None:
             self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
+
+    def _check_driver_alive(self) -> None:
+        if self.supervisor.mode not in (Mode.HOLD, Mode.STEP_TEST, Mode.WALK):
+            return
+        last = self._last_state_wall
+        if last is None or self._driver_gate_closed:
+            return  # no state yet, or a driver standing still behind its closed gate
+        silent = time.monotonic() - last
+        if silent > self._silence_s:
+            self._fault(
+                f"joint driver silent: no joint state for {silent:.2f} s "
+                f"(limit {self._silence_s:.2f} s)"
+            )
 
     def _on_estop_state(self, msg: Bool) -> None:
         if msg.data:

@@ -167,6 +167,9 @@ NS_PER_S: Final = 1_000_000_000
 #: KeyValue key naming what a status reports on; a joint driver sets ROLE_JOINT_DRIVER.
 DIAG_ROLE: Final = "role"
 ROLE_JOINT_DRIVER: Final = "joint_driver"
+#: KeyValue key of a joint driver's start gate, "open" or "closed": a driver whose gate
+#: is closed stands still on purpose, and is not silent.
+DIAG_GATE: Final = "gate"
 #: The impedance controller's role: the supervisor faults on its ERROR too.
 ROLE_CONTROLLER: Final = "controller"
 #: Roles whose ERROR status takes the supervisor to FAULT (the loop's nodes below it).

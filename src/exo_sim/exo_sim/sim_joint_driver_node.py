@@ -408,6 +408,7 @@ class SimJointDriver(LifecycleNode):
         res.success = True
         res.message = f"gate {state}" + ("" if was != bool(req.data) else " (already)")
         self.get_logger().info(f"start gate {state}")
+        self._diagnose()  # the supervisor knows at once that the driver stands still on purpose
         return res
 
     def timing_summary(self) -> dict[str, object]:

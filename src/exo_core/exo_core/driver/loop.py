@@ -48,7 +48,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from exo_core import rt
+from exo_core import interfaces, rt
 from exo_core.control.joint_impedance import AgeRule, JointSetpoint, evaluate
 from exo_core.driver.report import ReportCounters, TimingReport
 from exo_core.errors import ConfigError, ExoError
@@ -404,7 +404,7 @@ class DriverLoop:
         lat = self.monitor.latency.summary(last=DIAG_LATENCY_SAMPLES)
         values: dict[str, object] = {
             "mode": "lockstep" if self.config.lockstep else "realtime",
-            "gate": "open" if self.gate_open else "closed",
+            interfaces.DIAG_GATE: "open" if self.gate_open else "closed",
             "steps": self.steps,
             "rejected_commands": self.rejected,
             "last_rejection": self.last_reject,
