@@ -96,7 +96,15 @@ def test_interrupted_bringup_stops_in_order(
     nodes = _children(proc.pid)
     time.sleep(1.0)
     os.kill(proc.pid, sig)
-    out, _ = proc.communicate(timeout=120)
+    try:
+        out, _ = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+        for p in nodes:
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)  # leave nothing running for the next test
+        pytest.fail(f"the bringup did not stop within 120 s of {sig.name}:\n" + out[-3000:])
     text = "".join(lines) + out
     assert proc.returncode == code, text[-3000:]
     assert "Traceback" not in text, text[-3000:]

@@ -292,6 +292,37 @@ class ProcessGroup:
         self.stop()
 
 
+class StopRequested(Exception):  # noqa: N818 (a request, not an error)
+    """A stop signal (SIGINT, SIGTERM) reached the process: stop in order."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+_stop_requests: list[int] = []
+
+
+def request_stop(signum: int, frame: object = None) -> None:
+    """Signal handler: note the request; the next `wait_until` poll raises StopRequested.
+
+    Raising from the handler itself could land inside rclpy (a wait, a lock held by its
+    executor) and leave the probe unusable for the orderly stop that must follow.
+    """
+    _stop_requests.append(signum)
+
+
+def discard_stop_requests() -> None:
+    """Forget noted stop requests (the stop they asked for is under way)."""
+    _stop_requests.clear()
+
+
+def raise_if_stop_requested() -> None:
+    """Raise StopRequested for the first stop signal noted, once."""
+    if _stop_requests:
+        raise StopRequested(_stop_requests.pop(0))
+
+
 def wait_until(
     predicate: Callable[[], bool],
     timeout_s: float,
@@ -303,9 +334,11 @@ def wait_until(
 
     Raises:
         BringupError: `what` did not happen within `timeout_s`.
+        StopRequested: a stop signal arrived (`request_stop`).
     """
     deadline = time.monotonic() + timeout_s
     while not predicate():
+        raise_if_stop_requested()
         if check is not None:
             check()
         if time.monotonic() > deadline:

@@ -37,7 +37,7 @@ from typing import Any
 
 import yaml
 
-from exo_control.bringup import dds_env
+from exo_control.bringup import dds_env, process_group
 from exo_control.bringup.process_group import BringupError, NodeSpec, ProcessGroup, wait_until
 from exo_core import interfaces
 from exo_core.errors import ConfigError
@@ -746,14 +746,6 @@ def parse_args(argv: Sequence[str] | None) -> RunOptions:
     )
 
 
-class _TerminatedError(Exception):
-    """SIGTERM reached the bringup: stop the graph in order, as on Ctrl-C."""
-
-
-def _on_sigterm(signum: int, frame: object) -> None:
-    raise _TerminatedError
-
-
 def run(options: RunOptions) -> int:
     """Bring up, play, stop, analyse; return the process exit code.
 
@@ -763,7 +755,8 @@ def run(options: RunOptions) -> int:
     """
     status = 0
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, process_group.request_stop)
     bringup = Bringup(options)
     print(
         f"[bringup] graph '{bringup.graph.name}', robot {bringup.robot_file.name}, "
@@ -779,28 +772,34 @@ def run(options: RunOptions) -> int:
         else:
             print("[bringup] running; Ctrl-C stops the graph", flush=True)
             while True:
+                process_group.raise_if_stop_requested()
                 bringup.group.check_alive()
                 assert bringup.probe is not None
                 bringup.probe.spin(0.2)
-    except KeyboardInterrupt:
-        print("[bringup] interrupted", flush=True)
-        status = 130
-    except _TerminatedError:
-        print("[bringup] terminated (SIGTERM)", flush=True)
-        status = 143
+    except (KeyboardInterrupt, process_group.StopRequested) as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"[bringup] {'terminated (SIGTERM)' if signum == signal.SIGTERM else 'interrupted'}",
+              flush=True)  # fmt: skip
+        status = 128 + int(signum)
     except (BringupError, ConfigError) as exc:
         print(f"[bringup] error: {exc}", file=sys.stderr, flush=True)
         status = 1
     finally:
         # A second Ctrl-C must not abandon the stop half-way (nodes are in their own
         # sessions: the terminal's signal reaches only us); the group escalates by itself.
+        # The same for SIGTERM (a supervisor may send it again while we stop).
         main_thread = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+        previous = (
+            {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+            if main_thread
+            else {}
+        )
+        process_group.discard_stop_requests()
         try:
             codes = bringup.stop()
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
         for name, code in codes.items():
             print(f"[bringup] {name} exited with code {code}", flush=True)
         if status == 0 and any(code != 0 for code in codes.values()):
