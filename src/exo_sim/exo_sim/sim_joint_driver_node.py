@@ -144,6 +144,10 @@ class SimJointDriver(LifecycleNode):
 
         loop_qos = ros_util.loop_pub_qos(self._lockstep_param())
         self._stopping = threading.Event()
+        # Ctrl-C or SIGTERM shuts the context down from the signal handler: stop the loop
+        # thread right then, so that it never publishes on a context that is going away
+        # while the main thread tears the node down.
+        self.context.on_shutdown(self._on_context_shutdown)
         self.state_pub = ros_util.CountingPublisher(
             self, JointState, interfaces.JOINT_STATES, loop_qos, self._should_stop
         )
@@ -327,14 +331,21 @@ class SimJointDriver(LifecycleNode):
 
     # -- the loop's sink and the command subscription ------------------------------------
 
+    def _on_context_shutdown(self) -> None:
+        self._stopping.set()
+        if self.loop is not None:
+            self.loop.stop()
+
     def _publish_state(self, stamp_ns: int, tau_applied: FloatArray) -> None:
+        if self._stopping.is_set():
+            return  # shutting down: nothing more goes out
         try:
             self._publish_state_now(stamp_ns, tau_applied)
         except Exception:
             if self.context.ok():
                 raise
-            # Ctrl-C or SIGTERM shut the context down under the loop thread before close()
-            # stopped it: the end of the run, not a loop that died.
+            # The context went down between the check and the publish: the end of the run,
+            # not a loop that died.
 
     def _publish_state_now(self, stamp_ns: int, tau_applied: FloatArray) -> None:
         joints = self.joints
