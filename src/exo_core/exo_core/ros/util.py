@@ -73,11 +73,10 @@ EVENTS_PUB_QOS = QoSProfile(
 
 
 #: QoS of the loop's subscriptions in real time: best effort, newest only. A reliable
-#: reader delivers in order, so one sample lost on the way (a full shared-memory queue
-#: while the graph starts) holds every later one back until the writer repairs it: the
-#: controller then saw no state for 100 to 350 ms, the driver's setpoint expired and the
-#: walk faulted right after start. Best effort hands over the newest sample there is; the
-#: recorder's own reliable readers still get every one (docs/LOOP_TIMING.md).
+#: reader delivers in order, so one sample lost on the way holds every later one back
+#: until the writer repairs it; a controller wants the newest state there is, not that
+#: one. The recorder's own reliable readers still get every sample. (The stalls of 0.1 to
+#: 0.35 s between nodes that made this suspect remain, cause open: docs/LOOP_TIMING.md.)
 REALTIME_LOOP_SUB_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT
 )
