@@ -110,7 +110,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--duration", type=float, default=60.0, help="measurement window, s")
     parser.add_argument("--executor", choices=("single", "events"),
                         help="executor of every node: SingleThreadedExecutor or EventsExecutor "
-                             "(default: the nodes' own, the EventsExecutor in real time)")
+                             "(default: the nodes' own, the SingleThreadedExecutor)")
     parser.add_argument("--composed", action="store_true",
                         help="the three nodes in one process (graph sim_composed)")
     parser.add_argument("--composed-pair", action="store_true",

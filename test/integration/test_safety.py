@@ -48,23 +48,14 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
 
     loop = Loop(group, probe)
-    diags = loop.diags
-
-    def driver_status() -> Any:
-        for array in reversed(diags):
-            for status in array.status:
-                if "sim_joint_driver" in status.name:
-                    return status
-        return None
-
     group.kill("impedance_controller")
 
     def faulted() -> bool:
-        status = driver_status()
+        status = loop.driver_status()
         return status is not None and status.level == DiagnosticStatus.ERROR
 
     wait_until(faulted, 15.0, "the driver's safety fault", probe.spin, group.check_alive)
-    status = driver_status()
+    status = loop.driver_status()
     values = {kv.key: kv.value for kv in status.values}
     assert values[interfaces.DIAG_ROLE] == interfaces.ROLE_JOINT_DRIVER
     # A streak of misses once the watch is armed; on a loaded machine the loop may not have
@@ -158,24 +149,27 @@ class Loop:
     def torque_flowing(self) -> bool:
         return bool(self.states) and any(abs(e) > 0.01 for e in self.states[-1][1].effort)
 
+    def driver_status(self) -> Any:
+        """The driver's newest status on /diagnostics (None before its first)."""
+        for array in reversed(self.diags):
+            for status in array.status:
+                if "sim_joint_driver" in status.name:
+                    return status
+        return None
+
     def driver_fault_code(self) -> str:
         from diagnostic_msgs.msg import DiagnosticStatus
 
-        for array in reversed(self.diags):
-            for status in array.status:
-                if "sim_joint_driver" in status.name:
-                    values = {kv.key: kv.value for kv in status.values}
-                    if status.level == DiagnosticStatus.ERROR:
-                        return values.get(interfaces.DIAG_FAULT_CODE, "")
-                    return ""
-        return ""
+        status = self.driver_status()
+        if status is None or status.level != DiagnosticStatus.ERROR:
+            return ""
+        return {kv.key: kv.value for kv in status.values}.get(interfaces.DIAG_FAULT_CODE, "")
 
     def driver_level(self) -> int | None:
-        for array in reversed(self.diags):
-            for status in array.status:
-                if "sim_joint_driver" in status.name:
-                    return status.level[0] if isinstance(status.level, bytes) else status.level
-        return None
+        status = self.driver_status()
+        if status is None:
+            return None
+        return status.level[0] if isinstance(status.level, bytes) else status.level
 
     def zero_torque_since(self, t0: float) -> float | None:
         """Receive time of the first state after `t0` with zero torque at every joint."""

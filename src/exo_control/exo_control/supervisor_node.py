@@ -292,23 +292,20 @@ class TrajectorySupervisorNode(Node):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
-            if values.get(interfaces.DIAG_ROLE) == interfaces.ROLE_JOINT_DRIVER:
+            role = values.get(interfaces.DIAG_ROLE)
+            if role == interfaces.ROLE_JOINT_DRIVER:
                 closed = values.get(interfaces.DIAG_GATE) == "closed"
                 if self._driver_gate_closed and not closed:
                     self._last_state_wall = time.monotonic()  # silence counts from reopening
                 self._driver_gate_closed = closed
-        if not self.fault_on_driver_error:
-            return
-        if self.supervisor.mode is Mode.FAULT:
-            return
-        for status in msg.status:
-            if status.level != DiagnosticStatus.ERROR:
-                continue
-            values = {kv.key: kv.value for kv in status.values}
-            if values.get(interfaces.DIAG_ROLE) in interfaces.LOOP_ROLES:
+            if (
+                self.fault_on_driver_error
+                and self.supervisor.mode is not Mode.FAULT
+                and status.level == DiagnosticStatus.ERROR
+                and role in interfaces.LOOP_ROLES
+            ):
                 code = values.get(interfaces.DIAG_FAULT_CODE, "") or "error"
                 self._fault(f"{status.name}: {code}: {status.message}")
-                return
 
     def _fault(self, reason: str) -> None:
         """FAULT now, and say so at once (not at the next state)."""
