@@ -13,5 +13,6 @@ impedance_controller:
     reference_timeout_s: 0.05
     pd_ramp_s: 0.5
     reference_sync_timeout_s: 5.0     # lockstep: wall-time bound that only a dead or stalled supervisor reaches
+    supervisor_silence_s: 0.5         # realtime: no reference for this long: fault supervisor_silent
     diagnostics_period_s: 1.0
     rt_priority: 0                    # realtime: SCHED_FIFO where permitted (0: normal; see docs/LOOP_TIMING.md)

@@ -7,7 +7,7 @@ sim_joint_driver:
     command_timeout_s: 0.05        # a setpoint older than this: zero torque (a fault once armed)
     setpoint_hold_s: 0.02          # realtime: then the stiffness ramps out until command_timeout_s
     initial_position_deg: [0.0, 0.0, 0.0]
-    lockstep_command_wait_s: 10.0  # lockstep: wall time before a zero-torque period (a dead controller)
+    lockstep_command_wait_s: 10.0  # lockstep: wall time before COMMAND_MISSING latches (a dead controller)
     deadline_s: 0.01               # realtime: a setpoint older than 10 ms at use is late
     arm_timeout_s: 5.0             # realtime: not armed 5 s after the first command is a fault
     max_consecutive_misses: 20     # realtime: safety fault after this many late setpoints in a row

@@ -88,7 +88,7 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
 class Loop:
     """The real-time loop of driver, supervisor and controller, holding, as a probe sees it."""
 
-    def __init__(self, group: Any, probe: Any) -> None:
+    def __init__(self, group: Any, probe: Any, specs: list[Any] | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
 
@@ -105,7 +105,7 @@ class Loop:
             lambda m: self.states.append((time.monotonic(), m)),
             ros_util.LOOP_QOS,
         )
-        self.specs = [
+        self.specs = specs or [
             realtime(("exo_sim", "sim_joint_driver"), **RELAXED),
             realtime(("exo_control", "trajectory_supervisor")),
             realtime(("exo_control", "impedance_controller")),
@@ -125,10 +125,8 @@ class Loop:
         In about one start in thirty the new processes stall for 0.1 to 0.35 s a second or
         two after start (docs/LOOP_TIMING.md, open), which latches setpoint_expired before
         the supervisor is in HOLD. These tests check what comes after; the start-up fault
-        is cleared through the normal path (driver clear_fault, supervisor IDLE) and said.
+        is cleared through the normal path (/exo/reset_faults, which ends in HOLD) and said.
         """
-        from std_srvs.srv import Trigger
-
         deadline = time.monotonic() + 30.0
         cleared = False
         while time.monotonic() < deadline:
@@ -137,8 +135,10 @@ class Loop:
                 return
             if self.supervisor_faulted() and not cleared:
                 print(f"start-up fault cleared: {self.probe.last_state.fault_reason}")
-                self.call(Trigger, interfaces.DRIVER_CLEAR_FAULT, Trigger.Request())
-                self.probe.call_set_mode(0)
+                res = self.probe.reset_faults()
+                if res.success:
+                    return
+                print(f"reset refused: {res.message}")
                 cleared = True
             self.probe.spin(0.05)
         raise AssertionError("the supervisor never took HOLD")
@@ -227,15 +227,27 @@ def test_emergency_stop_button_latches_until_released(group: Any, probe: Any) ->
     loop.wait(lambda: loop.zero_torque_since(t0) is not None, 5.0, "zero torque")
     loop.wait(loop.supervisor_faulted, 5.0, "the supervisor in FAULT")
     loop.wait(lambda: loop.driver_fault_code() == "emergency_stop", 5.0, "the e-stop fault")
-    # Still pressed: clear_fault is refused with the reason.
+    # Still pressed: the driver's clear and the graph's reset are refused with the reason.
     res = loop.call(Trigger, interfaces.DRIVER_CLEAR_FAULT, Trigger.Request())
     assert not res.success and "still pressed" in res.message
+    res = probe.reset_faults()
+    assert not res.success and "still pressed" in res.message, res.message
+    _spin_for(probe, 0.5)
+    assert loop.supervisor_faulted() and loop.driver_fault_code() == "emergency_stop"
     button.publish(Bool(data=False))
+    # Released: the one reset clears the driver and takes the supervisor to HOLD at the
+    # measured posture (never straight into motion), and torque flows again.
+    loop.wait(lambda: probe.reset_faults().success, 10.0, "reset accepted once released")
+    loop.wait(lambda: probe.last_state.mode == 1, 5.0, "the supervisor in HOLD")
+    t_reset = time.monotonic()
+    loop.wait(lambda: (loop.driver_level() or 0) < 2, 5.0, "the driver's fault cleared")
     loop.wait(
-        lambda: loop.call(Trigger, interfaces.DRIVER_CLEAR_FAULT, Trigger.Request()).success,
-        10.0,
-        "clear_fault accepted once released",
+        lambda: any(t > t_reset and any(e != 0.0 for e in m.effort) for t, m in loop.states),
+        5.0,
+        "torque after the reset",
     )
+    _spin_for(probe, 1.5)  # the ERROR reported before the reset is not a new fault
+    assert probe.last_state.mode == 1, probe.last_state.fault_reason
 
 
 def test_second_controller_is_a_fault_naming_both(group: Any, probe: Any) -> None:
@@ -264,6 +276,62 @@ def test_dead_driver_is_a_fault_within_its_timeout(group: Any, probe: Any) -> No
     print(f"driver killed: supervisor FAULT after {after_s:.2f} s (driver_silence_s 0.5)")
     assert "silent" in probe.last_state.fault_reason, probe.last_state.fault_reason
     assert after_s < 0.5 + REACTION_BOUND_S
+
+
+def test_dead_supervisor_is_a_controller_fault_within_its_timeout(group: Any, probe: Any) -> None:
+    """The controller watches the supervisor: with references gone while states still come
+    it latches supervisor_silent (ERROR), PD off, gravity of the measured posture."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    loop = Loop(group, probe)
+    t0 = time.monotonic()
+    group.kill("trajectory_supervisor")
+
+    def controller_fault() -> str:
+        for array in reversed(loop.diags):
+            for status in array.status:
+                if "impedance_controller" in status.name:
+                    if status.level != DiagnosticStatus.ERROR:
+                        return ""
+                    return {kv.key: kv.value for kv in status.values}.get(
+                        interfaces.DIAG_FAULT_CODE, ""
+                    )
+        return ""
+
+    loop.wait(lambda: controller_fault() != "", 10.0, "the controller's fault")
+    after_s = time.monotonic() - t0
+    print(f"supervisor killed: controller fault after {after_s:.2f} s (supervisor_silence_s 0.5)")
+    assert controller_fault() == FaultCode.SUPERVISOR_SILENT.value
+    assert after_s < 0.5 + REACTION_BOUND_S
+    loop.wait(loop.torque_flowing, 5.0, "gravity compensation still at the joints")
+
+
+def test_dead_controller_in_lockstep_is_a_driver_fault(group: Any, probe: Any) -> None:
+    """Lockstep: a state left unanswered for lockstep_command_wait_s of wall time (here 1 s)
+    latches command_missing (the plant stands still), and the supervisor goes to FAULT."""
+    driver = NODES[("exo_sim", "sim_joint_driver")]
+    driver = driver.__class__(
+        **{**driver.__dict__, "parameters": {**driver.parameters, "lockstep_command_wait_s": "1.0"}}
+    )
+    specs = [
+        driver,
+        NODES[("exo_control", "trajectory_supervisor")],
+        NODES[("exo_control", "impedance_controller")],
+    ]
+    loop = Loop(group, probe, specs)
+    t0 = time.monotonic()
+    group.kill("impedance_controller")
+    loop.wait(lambda: loop.driver_fault_code() != "", 15.0, "the driver's fault")
+    after_s = time.monotonic() - t0
+    print(f"controller killed in lockstep: driver fault after {after_s:.2f} s "
+          "(lockstep_command_wait_s 1.0)")  # fmt: skip
+    assert loop.driver_fault_code() == FaultCode.COMMAND_MISSING.value
+    assert after_s < 1.0 + REACTION_BOUND_S
+    loop.wait(loop.supervisor_faulted, 5.0, "the supervisor in FAULT")
+    assert "command_missing" in probe.last_state.fault_reason
+    # The cause persists (no controller): the reset is refused, naming it.
+    res = probe.reset_faults()
+    assert not res.success and "controller" in res.message, res.message
 
 
 def test_a_closed_gate_is_not_a_silent_driver(group: Any, probe: Any) -> None:

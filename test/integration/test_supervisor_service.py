@@ -77,8 +77,15 @@ def test_set_mode_follows_the_transition_table(group: Any, probe: Any, tmp_path:
         assert answer.current_mode == HOLD
         group.check_alive()
     assert probe.call_set_mode(FAULT).current_mode == FAULT
-    assert not probe.call_set_mode(HOLD).success  # FAULT is left only to IDLE
-    assert probe.call_set_mode(IDLE).current_mode == IDLE
+    # FAULT is left only through /exo/reset_faults, which needs the driver and the
+    # controller to clear their faults: with neither running it is refused, with a reason.
+    for mode in (HOLD, IDLE):
+        answer = probe.call_set_mode(mode)
+        assert not answer.success and "reset_faults" in answer.message
+        assert answer.current_mode == FAULT
+    reset = probe.reset_faults()
+    assert not reset.success and "joint driver does not serve" in reset.message, reset.message
+    assert probe.call_set_mode(HOLD).current_mode == FAULT
 
 
 @pytest.fixture(scope="module")

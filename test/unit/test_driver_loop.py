@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -181,18 +182,37 @@ def test_lockstep_applies_exactly_the_command_of_each_state() -> None:
     assert loop.health().level is DiagnosticLevel.OK
 
 
-def test_lockstep_missing_command_is_a_counted_zero_torque_period() -> None:
+def test_lockstep_missing_command_latches_a_fault_and_time_stops() -> None:
+    """A controller that answered and then leaves a state unanswered for the wall-time
+    wait is dead: COMMAND_MISSING latches, no torque is applied and time stands still
+    (the state is offered again) until clear_fault; then the loop goes on."""
+
     def answer_but_the_fifth(loop: DriverLoop, stamp_ns: int) -> None:
-        if stamp_ns != 5 * PERIOD_NS:
+        # The controller leaves the state at 5 ms unanswered, then comes back (answering
+        # also the states offered while the fault is latched, as a live controller does).
+        if stamp_ns != 5 * PERIOD_NS or loop.latch.count:
             answer_all(loop, stamp_ns)
 
-    loop, joints, log, _ = make(config(), 10, answer_but_the_fifth)
-    run_in_thread(loop)
-    np.testing.assert_array_equal(joints.applied[5], np.zeros(N))
-    np.testing.assert_array_equal(joints.applied[6], command_for(6 * PERIOD_NS))
-    assert loop.missing == 1 and loop.zero_torque_periods == 1
-    assert any(level == "warning" and "no command" in m for level, m in log.lines)
-    assert loop.health().level is DiagnosticLevel.WARN
+    loop, joints, log, published = make(config(), 8, answer_but_the_fifth)
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 5.0
+    while not loop.latch.active and time.monotonic() < deadline:
+        time.sleep(0.001)
+    fault = loop.latch.fault
+    assert fault is not None and fault.code is FaultCode.COMMAND_MISSING
+    assert "t=0.005 s" in fault.reason
+    time.sleep(0.05)  # several republish periods while latched
+    assert len(joints.applied) == 5  # nothing applied for the unanswered state
+    assert set(published[5:]) == {5 * PERIOD_NS}  # offered again, time stood still
+    assert loop.health().level is DiagnosticLevel.ERROR
+    assert any(level == "error" and "command_missing" in m for level, m in log.lines)
+    assert loop.clear_fault() is not None
+    thread.join(5.0)
+    assert not thread.is_alive()
+    assert len(joints.applied) == 8
+    np.testing.assert_array_equal(joints.applied[5], command_for(5 * PERIOD_NS))
+    assert loop.missing == 1 and loop.latch.count == 1
 
 
 def test_lockstep_waits_without_limit_for_the_first_command() -> None:

@@ -42,7 +42,7 @@ EXPECTED = {
     (H, I): K.RELEASE, (H, H): None, (H, S): K.BLEND, (H, W): K.BLEND, (H, F): K.FAULT,
     (S, I): None, (S, H): K.STOP, (S, S): None, (S, W): None, (S, F): K.FAULT,
     (W, I): None, (W, H): K.STOP, (W, S): None, (W, W): None, (W, F): K.FAULT,
-    (F, I): K.RESET, (F, H): None, (F, S): None, (F, W): None, (F, F): K.FAULT,
+    (F, I): None, (F, H): K.RESET, (F, S): None, (F, W): None, (F, F): K.FAULT,
 }  # fmt: skip
 
 
@@ -66,11 +66,15 @@ def test_transition_table_row(from_mode, to_mode):
         assert check_transition(from_mode, to_mode) is expected
 
 
-def test_fault_reachable_from_every_mode_and_left_only_to_idle():
+def test_fault_reachable_from_every_mode_and_left_only_to_hold_by_reset():
     assert all((m, F) in TRANSITIONS for m in Mode)
-    assert [to for (frm, to) in TRANSITIONS if frm is F and to is not F] == [I]
-    with pytest.raises(TransitionError, match="explicit reset"):
-        check_transition(F, H)
+    assert [to for (frm, to) in TRANSITIONS if frm is F and to is not F] == [H]
+    with pytest.raises(TransitionError, match="reset_faults"):
+        check_transition(F, I)
+    sup = make_supervisor()
+    sup.fault("x", now_s=0.0)
+    ok, message = sup.request(H, now_s=0.1, q_measured_rad=np.zeros(3))
+    assert not ok and "reset_faults" in message and sup.mode is F
 
 
 # --- helpers -----------------------------------------------------------------------
@@ -117,7 +121,9 @@ def test_request_follows_the_table(from_mode, to_mode_):
     assert sup.mode is from_mode
     scenario = {S: "paper_step", W: "walk"}.get(to_mode_)
     ok, msg = sup.request(to_mode_, scenario, now_s=0.01)
-    assert ok == (EXPECTED[(from_mode, to_mode_)] is not None), msg
+    kind = EXPECTED[(from_mode, to_mode_)]
+    # RESET is in the table but only `reset` (the node's /exo/reset_faults) takes it.
+    assert ok == (kind is not None and kind is not K.RESET), msg
     if ok:
         assert sup.mode is to_mode_
     else:
@@ -139,8 +145,31 @@ def test_idle_and_fault_stream_nothing():
     sup.fault("second")  # the first reason is kept
     assert sup.snapshot().fault_reason == "driver error"
     assert sup.request(H, now_s=0.2)[0] is False
-    ok, _ = sup.reset(now_s=0.3)
-    assert ok and sup.mode is I and sup.snapshot().fault_reason == ""
+    assert sup.request(I, now_s=0.2)[0] is False
+    ok, message = sup.reset(now_s=0.3)
+    assert ok and "driver error" in message
+    assert sup.mode is H and sup.snapshot().fault_reason == ""
+    assert not sup.reset(now_s=0.4)[0]  # not in FAULT any more
+
+
+def test_reset_holds_the_measured_posture_clipped_to_the_rom():
+    """A reset never moves the leg: the reference is the measured posture, at rest
+    (clipped to the range of motion, from which the fault may have come)."""
+    sup = make_supervisor()
+    sup.fault("position limit", now_s=0.0)
+    assert not sup.reset(now_s=0.1)[0]  # no posture yet
+    q = np.radians([12.0, -30.0, 4.0])
+    ok, _ = sup.reset(now_s=0.2, q_measured_rad=q)
+    assert ok and sup.mode is H
+    sample = sup.update(0.3, q + 0.01)
+    assert sample is not None
+    np.testing.assert_allclose(sample.q_rad, q)
+    np.testing.assert_array_equal(sample.qd_rad_s, np.zeros(3))
+    sup.fault("again", now_s=0.4)
+    beyond = np.array([sup.config.rom.hi_rad[0] + 0.2, -0.5, 0.0])
+    assert sup.reset(now_s=0.5, q_measured_rad=beyond)[0]
+    held = sup.update(0.6, beyond)
+    assert held is not None and held.q_rad[0] == pytest.approx(sup.config.rom.hi_rad[0])
 
 
 def test_idle_to_hold_holds_measured_posture():
@@ -316,8 +345,7 @@ def test_one_far_future_stamp_does_not_lock_the_supervisor_in_fault():
     assert sup.update(1.002, np.zeros(3)) is None  # FAULT streams nothing, no error
     ok, message = sup.reset(now_s=1.003)
     assert ok, message
-    assert sup.mode is I
-    assert sup.request(H, now_s=1.004, q_measured_rad=np.zeros(3))[0]
+    assert sup.mode is H
     assert sup.update(1.005, np.zeros(3)) is not None
     with pytest.raises(ControlError, match="backwards"):
         sup.update(1.0, np.zeros(3))

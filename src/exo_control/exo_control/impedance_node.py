@@ -12,7 +12,17 @@ deterministic; in `realtime` it uses the newest reference at once.
 Topics: subscribes /exo/joint_states (sensor_msgs/JointState), /exo/joint_reference
 (exo_msgs/JointReference); publishes /exo/joint_torque_command
 (exo_msgs/JointTorqueCommand: total, PD and gravity parts, saturation, status),
-/diagnostics. Parameters: see `declare()` below and src/exo_control/README.md; kp, kd,
+/diagnostics. Service: /exo/controller/reset_fault (std_srvs/Trigger, called by the
+supervisor's /exo/reset_faults).
+
+Faults (exo_core.safety.latch, latched, published at once with role `controller`): a
+second source on an input or a second controller (SECOND_SOURCE), and references that
+stop coming once they came (SUPERVISOR_SILENT: `supervisor_silence_s` of wall time in real
+time, a `reference_sync_timeout_s` wait in lockstep). While latched the PD part is off and
+the command is gravity compensation of the measured posture (what IDLE gives); only a
+reset, once the cause is gone, turns the PD back on, ramped in over pd_ramp_s.
+
+Parameters: see `declare()` below and src/exo_control/README.md; kp, kd,
 torque_limit_nm and human_gravity_fraction can be changed at run time (validated, and
 blended in over pd_ramp_s so the torque never jumps).
 """
@@ -27,6 +37,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from exo_control.errors import ControlError
 from exo_control.impedance import (
@@ -45,6 +56,7 @@ from exo_core.joints import JointOrder
 from exo_core.robot import LegModel, load_robot
 from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
+from exo_core.safety.latch import FaultCode, FaultLatch
 from exo_msgs.msg import JointReference, JointTorqueCommand
 
 NS = 1e-9
@@ -72,6 +84,8 @@ class ImpedanceControllerNode(Node):
         self.safe_limits = np.array([j.safe_torque_limit_nm for j in self.spec.joints])
         self.controller = ImpedanceController(self._config_from(self._current_values()))
         self.sync_timeout_s = float(p("reference_sync_timeout_s").value)
+        self.supervisor_silence_s = float(p("supervisor_silence_s").value)
+        self.latch = FaultLatch()
 
         # Latest inputs, stored by the callbacks.
         # One per topic: each caches the order its topic's messages come in.
@@ -80,6 +94,7 @@ class ImpedanceControllerNode(Node):
         self._ref_q: Any = None
         self._ref_qd: Any = None
         self._ref_stamp_ns: int | None = None
+        self._last_ref_wall: float | None = None  # monotonic time of the last reference message
         self._pending: tuple[JointState, float] | None = None
         self._last_state_stamp = None
         self._last_state_wall = -np.inf
@@ -134,6 +149,7 @@ class ImpedanceControllerNode(Node):
             },
         )
         self.create_timer(ros_util.SOURCE_CHECK_PERIOD_S, self._check_sources)
+        self.create_service(Trigger, interfaces.CONTROLLER_RESET_FAULT, self._on_reset_fault)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._msg = JointTorqueCommand(name=self.names)
@@ -222,6 +238,7 @@ class ImpedanceControllerNode(Node):
     # -- callbacks: validate, store, compute --------------------------------------------
 
     def _on_reference(self, msg: JointReference) -> None:
+        self._last_ref_wall = time.monotonic()
         stamp = ros_util.stamp_ns(msg.header.stamp)
         if not msg.name:  # "no reference" (IDLE, FAULT)
             self._ref_q = self._ref_qd = None
@@ -256,7 +273,8 @@ class ImpedanceControllerNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         self._last_state_wall = time.monotonic()
-        if self.lockstep and self._ref_in_step(msg):
+        # Latched: gravity only, computed at once (no reference is used, none is awaited).
+        if self.lockstep and not self.latch.active and self._ref_in_step(msg):
             self._pending = (msg, self._last_state_wall)
             return
         self._compute(msg)
@@ -282,10 +300,12 @@ class ImpedanceControllerNode(Node):
             self._last_state_stamp = msg.header.stamp
             self._publish(parts, msg.header.stamp)
             return
+        latched = self.latch.active
         try:
             q, qd = self._state_arrays(msg)
             ref_fresh = (
-                self._ref_stamp_ns is not None
+                not latched  # a latched fault: gravity of the measured posture, no PD
+                and self._ref_stamp_ns is not None
                 and self._ref_q is not None
                 and is_fresh(
                     self._ref_stamp_ns * NS, now_s, self.controller.config.reference_timeout_s
@@ -340,8 +360,26 @@ class ImpedanceControllerNode(Node):
             state, _ = self._pending
             self._pending = None
             self.counts["sync_timeouts"] += 1
-            self._compute(state)  # the reference did not come: computed as stale
+            self._trip(
+                FaultCode.SUPERVISOR_SILENT,
+                f"no reference for the state at t={ros_util.stamp_ns(state.header.stamp) * NS:.3f}"
+                f" s within reference_sync_timeout_s ({self.sync_timeout_s:.1f} s of wall time)",
+            )
+            self._compute(state)  # the reference did not come: gravity only
             return
+        if (
+            not self.lockstep
+            and self._last_ref_wall is not None
+            and now - self._last_ref_wall > self.supervisor_silence_s
+            # States still come, so the supervisor (which answers each) is the silent one;
+            # with no states the driver is silent, or stands behind its gate.
+            and now - self._last_state_wall < self.controller.config.state_timeout_s
+        ):
+            self._trip(
+                FaultCode.SUPERVISOR_SILENT,
+                f"no reference for {now - self._last_ref_wall:.2f} s "
+                f"(supervisor_silence_s {self.supervisor_silence_s:.2f} s)",
+            )
         if self._last_state_stamp is None:
             return
         if now - self._last_state_wall > self.controller.config.state_timeout_s:
@@ -364,10 +402,42 @@ class ImpedanceControllerNode(Node):
         problems = self._source_watch.check()
         changed = problems != self.second_sources
         self.second_sources = problems
-        if problems and changed:
-            self.get_logger().error("second source: " + "; ".join(problems))
+        if problems:
+            self._trip(FaultCode.SECOND_SOURCE, "second source (PD off): " + "; ".join(problems))
         if changed:
+            self._diagnose()
+
+    def _trip(self, code: FaultCode, reason: str) -> None:
+        """Latch a fault (the first stands until a reset) and say so at once."""
+        if self.latch.trip(code, reason, time.monotonic()):
+            self.get_logger().error(f"fault {code.value}: {reason}; PD off, gravity only")
+            self.controller.safe_output(ControlStatus.SAFE_OUTPUT)  # restarts the PD ramp
             self._diagnose()  # the supervisor faults on this ERROR at once
+
+    def reset_refusal(self) -> str:
+        """Why a reset must be refused now ('' if the causes are gone)."""
+        if self.second_sources:
+            return "a second source persists: " + "; ".join(self.second_sources)
+        fault = self.latch.fault
+        if fault is not None and fault.code is FaultCode.SUPERVISOR_SILENT:
+            last = self._last_ref_wall
+            limit = self.sync_timeout_s if self.lockstep else self.supervisor_silence_s
+            if last is None or last < fault.at_s or time.monotonic() - last > limit:
+                return "no reference has come since the supervisor went silent"
+        return ""
+
+    def _on_reset_fault(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        refusal = self.reset_refusal()
+        if refusal:
+            res.success, res.message = False, f"reset refused: {refusal}"
+            return res
+        fault = self.latch.clear()
+        res.success = True
+        res.message = f"cleared: {fault.code.value}: {fault.reason}" if fault else "no fault"
+        if fault is not None:
+            self.get_logger().info(res.message + " (PD ramps in)")
+            self._diagnose()
+        return res
 
     def _diagnose(self) -> None:
         parts = self._last_parts
@@ -379,10 +449,14 @@ class ImpedanceControllerNode(Node):
             ControlStatus.REFERENCE_STALE,
         ):
             level = ros_util.WARN
-        if self.second_sources:
-            level = ros_util.ERROR
-            message = "second source (PD off): " + "; ".join(self.second_sources)
-        values: dict[str, object] = {interfaces.DIAG_ROLE: interfaces.ROLE_CONTROLLER}
+        fault = self.latch.fault
+        if fault is not None:
+            level, message = ros_util.ERROR, fault.reason
+        values: dict[str, object] = {
+            interfaces.DIAG_ROLE: interfaces.ROLE_CONTROLLER,
+            interfaces.DIAG_FAULT_CODE: fault.code.value if fault else "",
+            interfaces.DIAG_FAULT_COUNT: self.latch.count,
+        }
         values.update(self.counts)
         values["last_refusal"] = self.last_refusal
         values["status"] = parts.status.name if parts is not None else "NO_STATE"

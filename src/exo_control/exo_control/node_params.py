@@ -112,9 +112,19 @@ IMPEDANCE_CONTROLLER: Final = (
         5.0,
         (
             "lockstep: wall time to wait for the reference of a state; only a dead or stalled "
-            "supervisor reaches it (then the command is computed as stale)"
+            "supervisor reaches it (then the fault supervisor_silent latches)"
         ),
         range=(0.001, 10.0),
+    ),
+    ParamSpec(
+        "supervisor_silence_s",
+        0.5,
+        (
+            "realtime: wall time without a reference message (the supervisor answers every "
+            "state, IDLE and FAULT with an empty one), once one came, after which the fault "
+            "supervisor_silent latches: PD off, gravity only, until /exo/reset_faults"
+        ),
+        range=(0.01, 60.0),
     ),
     ParamSpec(
         "diagnostics_period_s",

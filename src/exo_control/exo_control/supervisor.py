@@ -6,7 +6,8 @@ Modes (values go into a uint8 of the SupervisorState message):
     HOLD (1)       hold a posture (the measured one on entry from IDLE)
     STEP_TEST (2)  a step scenario (000 paper, Section 6, Figure 13)
     WALK (3)       the periodic healthy gait
-    FAULT (4)      no reference; left only to IDLE by an explicit reset
+    FAULT (4)      no reference; left only by `reset` (/exo/reset_faults), to HOLD at
+                   the measured posture: never straight into motion
 
 The allowed changes are the data in :data:`TRANSITIONS` (canopen's p402 style: a
 table from (from, to) to what the change does), checked by :func:`check_transition`.
@@ -73,7 +74,7 @@ class TransitionKind(enum.Enum):
     STOP = "bring the reference to rest along its path, then hold it"
     RELEASE = "stop streaming references (gravity compensation only)"
     FAULT = "stop streaming references immediately"
-    RESET = "clear the fault"
+    RESET = "clear the fault: hold the measured posture (only through reset)"
 
 
 # The transition table; any pair absent from it is refused.
@@ -86,7 +87,7 @@ TRANSITIONS: Mapping[tuple[Mode, Mode], TransitionKind] = MappingProxyType(
         (Mode.STEP_TEST, Mode.HOLD): TransitionKind.STOP,  # also when the test finishes
         (Mode.WALK, Mode.HOLD): TransitionKind.STOP,
         **{(mode, Mode.FAULT): TransitionKind.FAULT for mode in Mode},
-        (Mode.FAULT, Mode.IDLE): TransitionKind.RESET,
+        (Mode.FAULT, Mode.HOLD): TransitionKind.RESET,
     }
 )
 
@@ -95,7 +96,7 @@ def _refusal(from_mode: Mode, to_mode: Mode) -> str:
     if from_mode is to_mode:
         return f"already in {from_mode.name}"
     if from_mode is Mode.FAULT:
-        return "FAULT is left only to IDLE, through an explicit reset"
+        return "FAULT is left only through /exo/reset_faults (to HOLD)"
     if from_mode is Mode.IDLE:
         return f"{to_mode.name} needs HOLD first (IDLE -> HOLD)"
     if from_mode in (Mode.STEP_TEST, Mode.WALK):
@@ -290,8 +291,10 @@ class Supervisor:
             self.fault("requested by operator", now_s=now_s)
             return True, f"FAULT: {self._fault_reason}"
         if kind is TransitionKind.RESET:
-            self._enter_idle()
-            return True, "fault cleared: IDLE"
+            return False, (
+                "FAULT -> HOLD refused: FAULT is left only through /exo/reset_faults, which "
+                "checks that the cause is gone"
+            )
         if kind is TransitionKind.RELEASE:
             if self._stage is _Stage.STOP:
                 return False, "HOLD -> IDLE refused: still stopping, wait for the hold"
@@ -343,11 +346,34 @@ class Supervisor:
         self._clear_stage()
         self._last_sample = None
 
-    def reset(self, *, now_s: float) -> tuple[bool, str]:
-        """Clear a fault: FAULT -> IDLE (same as ``request(Mode.IDLE)`` in FAULT)."""
+    def reset(
+        self, *, now_s: float, q_measured_rad: npt.ArrayLike | None = None
+    ) -> tuple[bool, str]:
+        """Clear a fault: FAULT -> HOLD at the measured posture (clipped to the ROM).
+
+        The caller (the node's /exo/reset_faults) has checked that the cause is gone and
+        cleared the faults below; the reset never starts a motion.
+
+        Args:
+            now_s: Current time, s.
+            q_measured_rad: Measured posture, rad; defaults to the last one passed in.
+
+        Raises:
+            ControlError: as :meth:`request`.
+        """
+        q_measured = None if q_measured_rad is None else self._measured(q_measured_rad)
+        self._check_time(now_s)
+        if q_measured is not None:
+            self._last_q_measured = q_measured
         if self._mode is not Mode.FAULT:
             return False, f"reset refused: not in FAULT (in {self._mode.name})"
-        return self.request(Mode.IDLE, now_s=now_s)
+        if self._last_q_measured is None:
+            return False, "reset refused: no measured posture yet"
+        reason = self._fault_reason
+        self._enter_idle()  # clears the fault, the scenario and the counters
+        self._start_hold(self._config.rom.clip(self._last_q_measured), now_s)
+        self._mode = Mode.HOLD
+        return True, f"fault cleared ({reason}): HOLD at the measured posture"
 
     def snapshot(self) -> SupervisorState:
         """State for the SupervisorState message, as of the last call."""

@@ -5,10 +5,18 @@ FAULT; transitions as a table). Event-driven on the joint states: for each state
 publishes the reference for the same stamp (empty in IDLE and FAULT), so a lockstep
 simulation is deterministic and a real-time loop carries no timer phase.
 
-Topics: subscribes /exo/joint_states, /diagnostics (an ERROR from the joint driver is a
-fault); publishes /exo/joint_reference (exo_msgs/JointReference), /exo/supervisor_state
-(exo_msgs/SupervisorState, latched: on every change and every `state_period_s`),
-/diagnostics. Service: /exo/set_mode (exo_msgs/SetMode).
+Topics: subscribes /exo/joint_states, /diagnostics (a new ERROR from the joint driver or
+the controller is a fault), /exo/emergency_stop/state; publishes /exo/joint_reference
+(exo_msgs/JointReference), /exo/supervisor_state (exo_msgs/SupervisorState, latched: on
+every change and every `state_period_s`), /diagnostics. Services: /exo/set_mode
+(exo_msgs/SetMode), /exo/reset_faults (std_srvs/Trigger).
+
+/exo/reset_faults is the graph's one way out of a fault. It is refused, with the reason,
+while a cause persists (the e-stop pressed, a second source, a silent driver, a node
+that refuses its own clear); otherwise it clears the driver's latched fault, then the
+controller's, and takes FAULT to HOLD at the measured posture. An ERROR that was
+reported before the reset and arrives after it (the same `fault_count`) is not a new
+fault; a higher count is.
 """
 
 from __future__ import annotations
@@ -19,9 +27,13 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.client import Client
 from rclpy.node import Node
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from exo_control.bringup import dds_env
 from exo_control.errors import ControlError
@@ -41,6 +53,8 @@ from exo_msgs.msg import SupervisorState as SupervisorStateMsg
 from exo_msgs.srv import SetMode
 
 NS = 1e-9
+#: Wall time the reset waits for each node's clear (they answer at once when alive).
+RESET_CALL_TIMEOUT_S = 2.0
 
 
 class TrajectorySupervisorNode(Node):
@@ -118,6 +132,32 @@ class TrajectorySupervisorNode(Node):
         )
         self.create_timer(ros_util.SOURCE_CHECK_PERIOD_S, self._check_sources)
         self.create_service(SetMode, interfaces.SET_MODE, self._on_set_mode)
+        # The reset awaits the nodes' clears: its own group, and the clients' replies in
+        # another, so the joint states are answered meanwhile (one thread).
+        self._estop_pressed = False
+        self._error_counts: dict[str, int] = {}  # highest fault_count seen per status name
+        self._reset_group = MutuallyExclusiveCallbackGroup()
+        self._client_group = ReentrantCallbackGroup()
+        self._clear_clients: list[tuple[str, Client]] = [
+            (
+                "joint driver",
+                self.create_client(
+                    Trigger, interfaces.DRIVER_CLEAR_FAULT, callback_group=self._client_group
+                ),
+            ),
+            (
+                "controller",
+                self.create_client(
+                    Trigger, interfaces.CONTROLLER_RESET_FAULT, callback_group=self._client_group
+                ),
+            ),
+        ]
+        self.create_service(
+            Trigger,
+            interfaces.RESET_FAULTS,
+            self._on_reset_faults,
+            callback_group=self._reset_group,
+        )
         self.diag_pub = ros_util.CountingPublisher(
             self, DiagnosticArray, interfaces.DIAGNOSTICS, ros_util.EVENTS_PUB_QOS
         )
@@ -298,14 +338,31 @@ class TrajectorySupervisorNode(Node):
                 if self._driver_gate_closed and not closed:
                     self._last_state_wall = time.monotonic()  # silence counts from reopening
                 self._driver_gate_closed = closed
-            if (
-                self.fault_on_driver_error
-                and self.supervisor.mode is not Mode.FAULT
-                and status.level == DiagnosticStatus.ERROR
-                and role in interfaces.LOOP_ROLES
-            ):
+            if status.level != DiagnosticStatus.ERROR or role not in interfaces.LOOP_ROLES:
+                continue
+            if not self._new_error(status.name, values.get(interfaces.DIAG_FAULT_COUNT)):
+                continue  # a fault the last reset cleared, still in flight
+            if self.fault_on_driver_error and self.supervisor.mode is not Mode.FAULT:
                 code = values.get(interfaces.DIAG_FAULT_CODE, "") or "error"
                 self._fault(f"{status.name}: {code}: {status.message}")
+
+    def _new_error(self, name: str, count_text: str | None) -> bool:
+        """Whether an ERROR status reports a fault not seen before (by its fault_count).
+
+        A status without a count (or an unreadable one) is always new; the highest count
+        seen per status name is kept, so one reported before a reset is not new after it.
+        """
+        try:
+            count = int(count_text) if count_text is not None else None
+        except ValueError:
+            count = None
+        if count is None:
+            return True
+        seen = self._error_counts.get(name)
+        if seen is not None and count <= seen:
+            return False
+        self._error_counts[name] = count
+        return True
 
     def _fault(self, reason: str) -> None:
         """FAULT now, and say so at once (not at the next state)."""
@@ -330,8 +387,86 @@ class TrajectorySupervisorNode(Node):
             )
 
     def _on_estop_state(self, msg: Bool) -> None:
+        self._estop_pressed = bool(msg.data)
         if msg.data:
             self._fault("emergency stop (button pressed)")
+
+    # -- the one reset ---------------------------------------------------------------------
+
+    def _reset_refusal(self) -> str:
+        """Why a reset must be refused now, from what this node sees ('' if none)."""
+        if self._estop_pressed:
+            return "the emergency stop is still pressed"
+        problems = self._source_watch.check()
+        if problems:
+            return "a second source persists: " + "; ".join(problems)
+        if self._last_stamp is None or self._last_q is None:
+            return "no valid joint state received yet"
+        last = self._last_state_wall
+        silent = time.monotonic() - last if last is not None else float("inf")
+        if silent > self._silence_s and not self._driver_gate_closed:
+            return f"the joint driver is silent (no joint state for {silent:.2f} s)"
+        return ""
+
+    async def _on_reset_faults(
+        self, _req: Trigger.Request, res: Trigger.Response
+    ) -> Trigger.Response:
+        res.success, res.message = await self._reset_faults()
+        text = f"reset_faults: {res.message}"
+        if res.success:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
+        if self._last_stamp is not None:
+            self._publish_state(ros_util.stamp_ns(self._last_stamp), force=True)
+        return res
+
+    async def _reset_faults(self) -> tuple[bool, str]:
+        refusal = self._reset_refusal()
+        if refusal:
+            return False, f"refused: {refusal}"
+        cleared: list[str] = []
+        for what, client in self._clear_clients:
+            if not client.service_is_ready():
+                return False, f"refused: the {what} does not serve its reset (not running?)"
+            reply = await self._call(client)
+            if reply is None:
+                return False, f"refused: the {what} did not answer within {RESET_CALL_TIMEOUT_S} s"
+            if not reply.success:
+                return False, f"refused by the {what}: {reply.message}"
+            if reply.message != "no fault":
+                cleared.append(f"{what} {reply.message}")
+        if self.supervisor.mode is not Mode.FAULT:
+            if not cleared:
+                return False, f"no fault to reset (in {self.supervisor.mode.name})"
+            return True, "; ".join(cleared) + f"; supervisor stays in {self.supervisor.mode.name}"
+        assert self._last_stamp is not None  # checked by _reset_refusal
+        try:
+            ok, message = self.supervisor.reset(
+                now_s=ros_util.stamp_ns(self._last_stamp) * NS, q_measured_rad=self._last_q
+            )
+        except ControlError as exc:
+            ok, message = False, str(exc)
+        return ok, "; ".join([*cleared, message])
+
+    async def _call(self, client: Client) -> Any:
+        """The reply of a Trigger call, or None after RESET_CALL_TIMEOUT_S."""
+        done: Future = Future()
+        future = client.call_async(Trigger.Request())
+        future.add_done_callback(lambda _f: done.done() or done.set_result(True))
+        timer = self.create_timer(
+            RESET_CALL_TIMEOUT_S,
+            lambda: done.done() or done.set_result(False),
+            callback_group=self._client_group,
+        )
+        try:
+            await done
+        finally:
+            self.destroy_timer(timer)
+        if not future.done():
+            future.cancel()
+            return None
+        return future.result()
 
     def _check_sources(self) -> None:
         problems = self._source_watch.check()

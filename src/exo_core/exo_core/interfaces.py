@@ -177,3 +177,14 @@ LOOP_ROLES: Final = frozenset({ROLE_JOINT_DRIVER, ROLE_CONTROLLER})
 #: KeyValue key of a latched fault's code (exo_core.safety.latch.FaultCode values); empty
 #: while none is latched.
 DIAG_FAULT_CODE: Final = "fault_code"
+#: KeyValue key of the number of faults a node latched since it started: an ERROR whose
+#: count is not above the one a reset cleared is that old fault, still in flight.
+DIAG_FAULT_COUNT: Final = "fault_count"
+
+#: std_srvs/Trigger on the supervisor: the graph's one reset. Refused with the reason
+#: while a cause persists; else it clears the driver's and the controller's latched
+#: faults and takes the supervisor from FAULT to HOLD at the measured posture.
+RESET_FAULTS: Final = "/exo/reset_faults"
+#: std_srvs/Trigger on the impedance controller: clears its latched fault (called by the
+#: supervisor's RESET_FAULTS; refused while the cause persists).
+CONTROLLER_RESET_FAULT: Final = "/exo/controller/reset_fault"

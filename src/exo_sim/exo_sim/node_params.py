@@ -84,8 +84,8 @@ SIM_JOINT_DRIVER: Final = (
         "lockstep_command_wait_s",
         10.0,
         (
-            "lockstep: wall time to wait for a command before a zero-torque period; only a dead or "
-            "stalled controller reaches it"
+            "lockstep: wall time to wait for a command before COMMAND_MISSING latches (the plant "
+            "stands still); only a dead or stalled controller reaches it"
         ),
         range=(0.001, 60.0),
     ),

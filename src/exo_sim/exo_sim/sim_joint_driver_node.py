@@ -408,6 +408,9 @@ class SimJointDriver(LifecycleNode):
         fault = self.loop.clear_fault()
         res.success = True
         res.message = f"cleared: {fault.code.value}: {fault.reason}" if fault else "no fault"
+        if fault is not None:
+            self.get_logger().info(res.message)
+            self._diagnose()  # the graph sees the clear at once, not at the next period
         return res
 
     def _on_gate(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
@@ -486,6 +489,7 @@ class SimJointDriver(LifecycleNode):
         else:
             fault = loop.latch.fault
             values[interfaces.DIAG_FAULT_CODE] = fault.code.value if fault else ""
+            values[interfaces.DIAG_FAULT_COUNT] = loop.latch.count
             health = loop.health()
             level, message = bytes([int(health.level)]), health.message
             if lifecycle != "active" and fault is None:

@@ -329,6 +329,16 @@ class GraphProbe:
         if not res.success:
             raise BringupError(f"{GATE_SERVICE} refused: {res.message}")
 
+    def reset_faults(self, timeout_s: float = 10.0) -> Any:
+        """Call the supervisor's /exo/reset_faults; return the response, accepted or not.
+
+        Raises:
+            BringupError: no service, or no answer in time.
+        """
+        from std_srvs.srv import Trigger
+
+        return self._call(Trigger, interfaces.RESET_FAULTS, Trigger.Request(), timeout_s)
+
     def set_mode(self, mode: int, scenario: str = "", timeout_s: float = 10.0) -> Any:
         """Call /exo/set_mode and return the response.
 

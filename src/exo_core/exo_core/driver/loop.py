@@ -10,8 +10,9 @@ ROS and without waiting.
 Modes:
 
 - lockstep (simulated time): a period is applied only once the command computed from its
-  state (matched by the state stamp) has come, or after `lockstep_command_wait_s` of
-  wall time with zero torque (counted missing). Before the first command the wait has no
+  state (matched by the state stamp) has come. Once a command has come, a state left
+  unanswered for `lockstep_command_wait_s` of wall time latches COMMAND_MISSING (a dead
+  controller; the plant then stands still). Before the first command the wait has no
   limit, so a graph started slowly loses nothing.
 - real time: a period every `period_ns` of the clock, the law evaluated on the newest
   state with the newest setpoint. What is watched is the setpoint's age at use (now minus
@@ -513,13 +514,17 @@ class DriverLoop:
                 self._stop.wait(self.config.republish_s)
                 continue
             if not answered:
+                # A controller that has answered before and now leaves a state unanswered
+                # for the whole wall-time wait is dead or stalled: latch (zero torque).
                 self.zero_torque_periods += 1
                 self.missing += 1
-                self._warn(
+                self.fault(
+                    FaultCode.COMMAND_MISSING,
                     f"no command for the state at t={stamp / NS_PER_S:.3f} s within "
-                    f"{self.config.lockstep_command_wait_s:.2f} s; integrating with zero torque"
+                    f"{self.config.lockstep_command_wait_s:.2f} s of wall time: the controller "
+                    "stopped",
                 )
-                tau = self._zeros()
+                continue
             else:
                 # On the state the command was computed from: the controller's prediction.
                 q, qd = self._joints.state()

@@ -34,6 +34,18 @@ class FaultCode(enum.Enum):
     """The e-stop service was called or the e-stop state read True."""
     SECOND_SOURCE = "second_source"
     """A topic that must have one publisher has more (a second controller or driver)."""
+    COMMAND_MISSING = "command_missing"
+    """Lockstep: no command answered a state within the wall-time wait (a dead controller)."""
+    SUPERVISOR_SILENT = "supervisor_silent"
+    """The controller: references stopped coming (a dead or stalled supervisor)."""
+    POSITION_LIMIT = "position_limit"
+    """A measured joint position beyond the range of motion and its margin."""
+    VELOCITY_LIMIT = "velocity_limit"
+    """A measured joint velocity beyond the joint's limit."""
+    NON_FINITE_STATE = "non_finite_state"
+    """A measured position or velocity that is NaN or infinite."""
+    OSCILLATION = "oscillation"
+    """Sustained oscillation of a joint (the loop-delay instability, docs/SAFETY.md)."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +64,7 @@ class FaultLatch:
         self._lock = threading.Lock()
         self._fault: Fault | None = None
         self._history: deque[Fault] = deque(maxlen=HISTORY)
+        self._count = 0
 
     def trip(self, code: FaultCode, reason: str, at_s: float) -> bool:
         """Latch a fault unless one is latched; True when this call latched it."""
@@ -61,7 +74,17 @@ class FaultLatch:
             if self._fault is not None:
                 return False
             self._fault = fault
+            self._count += 1
             return True
+
+    @property
+    def count(self) -> int:
+        """Faults latched since start.
+
+        Published, so that a reader can tell a fault reported before a reset from a new one.
+        """
+        with self._lock:
+            return self._count
 
     @property
     def fault(self) -> Fault | None:
