@@ -527,3 +527,27 @@ def test_human_gravity_fraction_change_is_blended():
     assert np.all(steps <= 0.8 * g_human * dt / ramp * (1 + 1e-6))
     np.testing.assert_allclose(totals[-1], g_exo + 0.2 * g_human)
     assert ctrl.human_gravity_fraction == 0.2
+
+
+def test_reference_limits_refuse_what_the_supervisor_never_sends():
+    """A reference beyond the range of motion (by more than rounding) or faster than the
+    joint is refused with the joint and the numbers; one inside is accepted."""
+    from exo_control.impedance import REFERENCE_ROM_TOLERANCE_RAD, ReferenceLimits
+
+    limits = ReferenceLimits(
+        ("hip", "knee", "ankle"),
+        np.radians([-30.0, -120.0, -45.0]),
+        np.radians([90.0, 0.0, 30.0]),
+        np.radians([300.0, 720.0, 600.0]),
+    )
+    zero = np.zeros(3)
+    assert limits.problem(np.radians([90.0, -120.0, 0.0]), zero) == ""  # at the limits
+    at_edge = np.array([0.0, REFERENCE_ROM_TOLERANCE_RAD / 2, 0.0])
+    assert limits.problem(at_edge, zero) == ""  # rounding past the edge
+    msg = limits.problem(np.array([0.0, 1e-4, 0.0]), zero)
+    assert msg.startswith("knee position 0.0 deg outside the range of motion [-120.0, 0.0]")
+    assert "hip position 5729578" in limits.problem(np.array([1e5, 0.0, 0.0]), zero)
+    fast = np.radians([0.0, 0.0, 601.0])
+    assert limits.problem(zero, fast) == "ankle velocity 601 deg/s above the joint's 600 deg/s"
+    assert limits.problem(np.array([np.nan, 0, 0]), zero) == "non-finite position or velocity"
+    assert limits.problem(zero, np.array([0, np.inf, 0])) == "non-finite position or velocity"

@@ -427,3 +427,36 @@ def test_walk_to_hold_at_any_time_is_continuous(t_stop):
     assert np.abs(np.diff(qs, axis=0)).max() < 0.006  # < peak gait speed (~4 rad/s) x 1 ms
     assert np.abs(np.diff(qds, axis=0)).max() < 0.06
     np.testing.assert_array_equal(qds[-1], 0.0)
+
+
+def test_a_scenario_beyond_the_rom_or_max_step_is_refused_naming_where():
+    """A scenario is run as written or not at all: targets beyond the range of motion, a
+    step above max_step, or a gait leaving the ROM are refused (the reference would
+    otherwise be clipped silently into a different motion)."""
+    rom = RangeOfMotion.from_degrees([-30, -50, -45], [90, 0, 30])  # the gait bends 61 deg
+    beyond = StepScenario(
+        "beyond",
+        (StepSegment(1.0, (0.1, -0.2, 0.0)), StepSegment(1.0, (0.1, math.radians(20), 0.0))),
+        start_from_current=True,
+        settle_s=0.0,
+    )
+    big = StepScenario(
+        "big", (StepSegment(1.0, (math.radians(60), 0.0, 0.0)),), start_from_current=True
+    )
+    wide = GaitScenario("wide", cycle_s=1.2, amplitude_scale=1.0, ramp_in_s=0.5)
+    fine = StepScenario(
+        "fine", (StepSegment(1.0, (0.1, -0.2, 0.0)),), start_from_current=True, settle_s=0.0
+    )
+    sup = Supervisor(
+        SupervisorConfig(rom=rom, max_step_rad=tuple(np.radians([35.0, 45.0, 20.0]))),
+        {"beyond": beyond, "big": big, "wide": wide, "fine": fine},
+    )
+    sup.request(H, now_s=0.0, q_measured_rad=np.zeros(3))
+    ok, msg = sup.request(S, "beyond", now_s=0.0)
+    assert not ok and "segment 1 target: knee 20.0 deg outside" in msg, msg
+    ok, msg = sup.request(S, "big", now_s=0.0)
+    assert not ok and "step of 60.0 deg at the hip, above max_step 35.0" in msg, msg
+    ok, msg = sup.request(W, "wide", now_s=0.0)
+    assert not ok and "takes the knee over [-61.1" in msg and "[-50.0, 0.0]" in msg, msg
+    assert sup.mode is H
+    assert sup.request(S, "fine", now_s=0.0)[0]

@@ -290,6 +290,44 @@ def is_fresh(stamp_s: float | None, now_s: float, timeout_s: float) -> bool:
     return abs(now_s - stamp_s) <= timeout_s
 
 
+#: How far past the range of motion a reference may lie (rad): the supervisor clips to it
+#: exactly, so this only absorbs rounding.
+REFERENCE_ROM_TOLERANCE_RAD = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceLimits:
+    """What a reference must respect: the robot file's range of motion and joint speeds.
+
+    A reference outside them is not the supervisor's (it clips to the ROM) and would ask the
+    PD for up to Kp times the excursion: the controller refuses it (gravity only).
+    """
+
+    names: tuple[str, ...]
+    position_min_rad: FloatArray
+    position_max_rad: FloatArray
+    velocity_max_rad_s: FloatArray
+
+    def problem(self, q_rad: FloatArray, qd_rad_s: FloatArray) -> str:
+        """Why (q, qd) in model order is not a usable reference ('' if it is)."""
+        if not (np.all(np.isfinite(q_rad)) and np.all(np.isfinite(qd_rad_s))):
+            return "non-finite position or velocity"
+        tol = REFERENCE_ROM_TOLERANCE_RAD
+        for j, name in enumerate(self.names):
+            lo, hi = self.position_min_rad[j], self.position_max_rad[j]
+            if not lo - tol <= q_rad[j] <= hi + tol:
+                return (
+                    f"{name} position {math.degrees(q_rad[j]):.1f} deg outside the range of "
+                    f"motion [{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg"
+                )
+            if abs(qd_rad_s[j]) > self.velocity_max_rad_s[j]:
+                return (
+                    f"{name} velocity {math.degrees(qd_rad_s[j]):.0f} deg/s above the joint's "
+                    f"{math.degrees(self.velocity_max_rad_s[j]):.0f} deg/s"
+                )
+        return ""
+
+
 STATUS_REASONS: dict[ControlStatus, str] = {
     ControlStatus.ACTIVE: "PD + gravity compensation",
     ControlStatus.RAMPING: "PD ramping in",

@@ -45,6 +45,7 @@ from exo_control.impedance import (
     ControlStatus,
     ImpedanceController,
     ImpedanceGains,
+    ReferenceLimits,
     TorqueLimits,
     TorqueParts,
     is_fresh,
@@ -82,6 +83,12 @@ class ImpedanceControllerNode(Node):
         self.model = LegModel(self.spec, chain=str(p("chain").value))
         self.names = list(self.model.joint_names)
         self.safe_limits = np.array([j.safe_torque_limit_nm for j in self.spec.joints])
+        self.reference_limits = ReferenceLimits(
+            tuple(self.names),
+            np.array([j.position_min_rad for j in self.spec.joints]),
+            np.array([j.position_max_rad for j in self.spec.joints]),
+            np.array([j.actuator_speed_limit_rad_s for j in self.spec.joints]),
+        )
         self.controller = ImpedanceController(self._config_from(self._current_values()))
         self.sync_timeout_s = float(p("reference_sync_timeout_s").value)
         self.supervisor_silence_s = float(p("supervisor_silence_s").value)
@@ -108,6 +115,7 @@ class ImpedanceControllerNode(Node):
             "saturated": 0,
         }
         self.last_refusal = ""
+        self._refused_at_diag = 0  # refused inputs counted at the last diagnostic
 
         self.cmd_pub = ros_util.CountingPublisher(
             self,
@@ -246,10 +254,13 @@ class ImpedanceControllerNode(Node):
         else:
             reason = self._store_reference(msg)
             if reason:
+                # Never track it, nor the one before it: PD off (gravity only) until a
+                # usable reference comes, then the PD ramps in again.
+                self._ref_q = self._ref_qd = None
                 self.counts["refused_references"] += 1
                 self.last_refusal = f"reference: {reason}"
                 self.get_logger().warning(f"refused reference: {reason}", throttle_duration_sec=1.0)
-                return
+            # Refused or not, it answers its state (lockstep): the state is computed now.
             self._ref_stamp_ns = stamp
         if self._pending is not None and stamp >= ros_util.stamp_ns(self._pending[0].header.stamp):
             state, _ = self._pending
@@ -266,8 +277,9 @@ class ImpedanceControllerNode(Node):
             )
         except JointOrderError as exc:
             return exc.reason
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            return "non-finite position or velocity"
+        problem = self.reference_limits.problem(q, qd)
+        if problem:
+            return problem
         self._ref_q, self._ref_qd = q, qd
         return ""
 
@@ -449,6 +461,10 @@ class ImpedanceControllerNode(Node):
             ControlStatus.REFERENCE_STALE,
         ):
             level = ros_util.WARN
+        refused = self.counts["refused_references"] + self.counts["refused_states"]
+        if refused > self._refused_at_diag:
+            level, message = ros_util.WARN, f"inputs refused: {self.last_refusal}"
+        self._refused_at_diag = refused
         fault = self.latch.fault
         if fault is not None:
             level, message = ros_util.ERROR, fault.reason

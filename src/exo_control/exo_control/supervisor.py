@@ -12,7 +12,9 @@ Modes (values go into a uint8 of the SupervisorState message):
 The allowed changes are the data in :data:`TRANSITIONS` (canopen's p402 style: a
 table from (from, to) to what the change does), checked by :func:`check_transition`.
 The supervisor is deterministic: its outputs are a pure function of the times,
-postures and requests passed in. Every streamed reference is clipped to the ROM.
+postures and requests passed in. A scenario that leaves the range of motion (or makes
+a step above max_step) is refused, naming where; every streamed reference is also
+clipped to the ROM.
 
 Continuity: a change that starts a program blends with :class:`RateLimitedBlend`
 from the reference in use (the held posture), which on entry from IDLE is the
@@ -468,11 +470,16 @@ class Supervisor:
         stop_at_s = math.inf
         if isinstance(resolved, StepScenario):
             step = StepReference(resolved, held, cfg.rom, cfg.max_step_rad)
+            if step.clip_reasons:  # never run a scenario other than the one asked for
+                return False, f"{prefix}: {resolved.name}: " + "; ".join(step.clip_reasons[:5])
             program = step
             start = step.sample(0.0).q_rad
             needs_blend = not resolved.start_from_current
         else:
             gait = GaitReference.from_scenario(resolved, cfg.rom)
+            beyond = gait.rom_reasons()
+            if beyond:
+                return False, f"{prefix}: {resolved.name}: " + "; ".join(beyond)
             program = CadenceRampIn(gait, resolved.ramp_in_s)
             start = program.sample(0.0).q_rad
             needs_blend = True

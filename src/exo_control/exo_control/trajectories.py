@@ -549,14 +549,17 @@ class StepReference:
         current = _vector3(current_q_rad, "current_q_rad")
         start = current if scenario.start_from_current else np.array(scenario.initial_rad)
         self.start_posture_rad = _readonly(self.rom.clip(start))
+        reasons: list[str] = []
+        if not scenario.start_from_current:
+            reasons += self._rom_reasons("initial posture", start)
 
         targets: list[FloatArray] = []
         clipped: list[bool] = []
         ends: list[float] = []
         prev = self.start_posture_rad
         t_end = scenario.settle_s
-        for _ in range(scenario.repeat):
-            for seg in scenario.segments:
+        for cycle in range(scenario.repeat):
+            for k, seg in enumerate(scenario.segments):
                 wanted = self.rom.clip(seg.target_rad)
                 too_far = np.abs(wanted - prev) > max_step
                 # Exactly the wanted target unless the step is too large.
@@ -565,6 +568,14 @@ class StepReference:
                 )
                 targets.append(_readonly(target))
                 clipped.append(bool(np.any(too_far) or np.any(wanted != seg.target_rad)))
+                where = f"segment {k}" + (f" of cycle {cycle}" if scenario.repeat > 1 else "")
+                reasons += self._rom_reasons(f"{where} target", np.asarray(seg.target_rad))
+                for j in np.flatnonzero(too_far):
+                    reasons.append(
+                        f"{where}: a step of {math.degrees(abs(wanted[j] - prev[j])):.1f} deg "
+                        f"at the {JOINT_NAMES[j]}, above max_step "
+                        f"{math.degrees(max_step[j]):.1f} deg"
+                    )
                 t_end += seg.duration_s
                 ends.append(t_end)
                 prev = target
@@ -573,6 +584,18 @@ class StepReference:
         self._n_segments = len(scenario.segments)
         self.clipped_segments: tuple[bool, ...] = tuple(clipped)
         """Per segment over all cycles, whether its target was changed by a clip."""
+        self.clip_reasons: tuple[str, ...] = tuple(reasons)
+        """What the clips changed, one line each (empty: the scenario runs as written);
+        the supervisor refuses a scenario with any."""
+
+    def _rom_reasons(self, what: str, q_rad: FloatArray) -> list[str]:
+        return [
+            f"{what}: {JOINT_NAMES[j]} {math.degrees(q_rad[j]):.1f} deg outside the range of "
+            f"motion [{math.degrees(self.rom.lo_rad[j]):.1f}, "
+            f"{math.degrees(self.rom.hi_rad[j]):.1f}] deg"
+            for j in range(len(q_rad))
+            if not self.rom.lo_rad[j] <= q_rad[j] <= self.rom.hi_rad[j]
+        ]
 
     @property
     def duration_s(self) -> float:
@@ -724,6 +747,26 @@ class GaitReference:
     ) -> GaitReference:
         """Gait with the cycle time and amplitude of a scenario."""
         return cls(scenario.cycle_s, scenario.amplitude_scale, rom)
+
+    def rom_reasons(self, samples: int = 1000) -> tuple[str, ...]:
+        """Where one cycle of the gait leaves the range of motion, one line per joint.
+
+        Empty when the whole cycle lies inside it (the supervisor refuses a gait with any:
+        a clipped gait is not the gait the scenario asked for).
+        """
+        t = np.linspace(0.0, self.cycle_s, samples, endpoint=False)
+        q = np.array([self.evaluate(float(x))[0] for x in t])
+        low, high = q.min(axis=0), q.max(axis=0)
+        reasons = []
+        for j, name in enumerate(JOINT_NAMES):
+            lo, hi = self.rom.lo_rad[j], self.rom.hi_rad[j]
+            if low[j] < lo or high[j] > hi:
+                reasons.append(
+                    f"the gait takes the {name} over [{math.degrees(low[j]):.1f}, "
+                    f"{math.degrees(high[j]):.1f}] deg, outside the range of motion "
+                    f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg"
+                )
+        return tuple(reasons)
 
     def cycles_done(self, t_s: float) -> int:
         """Completed strides at ``t_s`` (a stride ending within 1e-9 of it counts)."""
