@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from . import fault_cases
+
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -75,15 +77,17 @@ def test_killed_bringup_leaves_no_node_running(ros_env: dict[str, str], tmp_path
     nodes = _children(proc.pid)
     assert len(nodes) >= 4, nodes  # recorder, driver, supervisor, controller
     time.sleep(1.0)  # walking
+    t0 = time.monotonic()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     deadline = time.monotonic() + 30.0
     while any(_alive(p) for p in nodes) and time.monotonic() < deadline:
-        time.sleep(0.2)
+        time.sleep(0.05)
     left = [p for p in nodes if _alive(p)]
     for p in left:
         os.kill(p, signal.SIGKILL)
     assert not left, f"nodes still running 30 s after the bringup was killed: {left}"
+    fault_cases.record("bringup_killed", time.monotonic() - t0, f"{len(nodes)} nodes gone")
     # The recorder shut down as on Ctrl-C: it closed the bag (rosbag2 metadata written).
     assert (tmp_path / "run" / "bag" / "metadata.yaml").is_file()
 

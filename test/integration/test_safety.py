@@ -16,6 +16,7 @@ from exo_control.bringup.process_group import wait_until
 from exo_core import interfaces
 from exo_core.safety.latch import FaultCode
 
+from . import fault_cases
 from .test_nodes import NODES
 
 pytestmark = pytest.mark.integration
@@ -48,6 +49,7 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
 
     loop = Loop(group, probe)
+    t0 = time.monotonic()
     group.kill("impedance_controller")
 
     def faulted() -> bool:
@@ -55,6 +57,7 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
         return status is not None and status.level == DiagnosticStatus.ERROR
 
     wait_until(faulted, 15.0, "the driver's safety fault", probe.spin, group.check_alive)
+    after_s = time.monotonic() - t0
     status = loop.driver_status()
     values = {kv.key: kv.value for kv in status.values}
     assert values[interfaces.DIAG_ROLE] == interfaces.ROLE_JOINT_DRIVER
@@ -82,6 +85,8 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
         group.check_alive,
     )
     assert "sim_joint_driver" in probe.last_state.fault_reason
+    print(f"controller killed: driver fault {code} after {after_s:.3f} s (command_timeout_s 0.1)")
+    fault_cases.record("controller_killed_realtime", after_s, code)
     assert code in probe.last_state.fault_reason
 
 
@@ -211,6 +216,9 @@ def test_emergency_stop_service_is_zero_torque_at_once(group: Any, probe: Any) -
           f"included), supervisor FAULT after {fault_ms:.0f} ms")  # fmt: skip
     assert t_zero - t0 < REACTION_BOUND_S
     assert loop.driver_fault_code() == FaultCode.EMERGENCY_STOP.value
+    fault_cases.record(
+        "estop_service", t_zero - t0, f"service round trip included; FAULT at {fault_ms:.0f} ms"
+    )
     assert "emergency_stop" in probe.last_state.fault_reason
 
 
@@ -225,6 +233,7 @@ def test_emergency_stop_button_latches_until_released(group: Any, probe: Any) ->
     t0 = time.monotonic()
     button.publish(Bool(data=True))
     loop.wait(lambda: loop.zero_torque_since(t0) is not None, 5.0, "zero torque")
+    t_zero = loop.zero_torque_since(t0)
     loop.wait(loop.supervisor_faulted, 5.0, "the supervisor in FAULT")
     loop.wait(lambda: loop.driver_fault_code() == "emergency_stop", 5.0, "the e-stop fault")
     # Still pressed: the driver's clear and the graph's reset are refused with the reason.
@@ -248,6 +257,10 @@ def test_emergency_stop_button_latches_until_released(group: Any, probe: Any) ->
     )
     _spin_for(probe, 1.5)  # the ERROR reported before the reset is not a new fault
     assert probe.last_state.mode == 1, probe.last_state.fault_reason
+    assert t_zero is not None
+    fault_cases.record(
+        "estop_button", t_zero - t0, "publication to zero torque; reset refused, then HOLD"
+    )
 
 
 def test_second_controller_is_a_fault_naming_both(group: Any, probe: Any) -> None:
@@ -265,6 +278,7 @@ def test_second_controller_is_a_fault_naming_both(group: Any, probe: Any) -> Non
           "start and discovery included)")  # fmt: skip
     reason = probe.last_state.fault_reason
     assert "impedance_controller_2" in reason and "/impedance_controller" in reason, reason
+    fault_cases.record("second_controller", t_fault - t0, "from its process start")
 
 
 def test_dead_driver_is_a_fault_within_its_timeout(group: Any, probe: Any) -> None:
@@ -276,6 +290,7 @@ def test_dead_driver_is_a_fault_within_its_timeout(group: Any, probe: Any) -> No
     print(f"driver killed: supervisor FAULT after {after_s:.2f} s (driver_silence_s 0.5)")
     assert "silent" in probe.last_state.fault_reason, probe.last_state.fault_reason
     assert after_s < 0.5 + REACTION_BOUND_S
+    fault_cases.record("driver_killed_realtime", after_s)
 
 
 def test_dead_supervisor_is_a_controller_fault_within_its_timeout(group: Any, probe: Any) -> None:
@@ -303,6 +318,7 @@ def test_dead_supervisor_is_a_controller_fault_within_its_timeout(group: Any, pr
     print(f"supervisor killed: controller fault after {after_s:.2f} s (supervisor_silence_s 0.5)")
     assert controller_fault() == FaultCode.SUPERVISOR_SILENT.value
     assert after_s < 0.5 + REACTION_BOUND_S
+    fault_cases.record("supervisor_killed_realtime", after_s)
     loop.wait(loop.torque_flowing, 5.0, "gravity compensation still at the joints")
 
 
@@ -332,6 +348,7 @@ def test_dead_controller_in_lockstep_is_a_driver_fault(group: Any, probe: Any) -
     # The cause persists (no controller): the reset is refused, naming it.
     res = probe.reset_faults()
     assert not res.success and "controller" in res.message, res.message
+    fault_cases.record("controller_killed_lockstep", after_s, f"reset: {res.message}")
 
 
 def test_a_closed_gate_is_not_a_silent_driver(group: Any, probe: Any) -> None:
@@ -344,6 +361,7 @@ def test_a_closed_gate_is_not_a_silent_driver(group: Any, probe: Any) -> None:
     assert loop.call(SetBool, interfaces.DRIVER_GATE, SetBool.Request(data=True)).success
     _spin_for(probe, 1.0)
     assert not loop.supervisor_faulted(), probe.last_state.fault_reason
+    fault_cases.record("gate_closed", None, "no fault")
 
 
 def _spin_for(probe: Any, seconds: float) -> None:

@@ -1,0 +1,132 @@
+"""The fault-injection catalogue: each case, what must happen, and its measured reaction.
+
+The safety tests inject a fault through the real nodes and call `record` with the
+reaction time they measured. `tools/safety_doc.py` runs them with $EXO_SAFETY_RECORD set
+and writes docs/SAFETY.md from this catalogue, the records and the tests' outcomes; a
+case with no test yet is listed as such, so the table never claims more than was run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from typing import Final
+
+#: File the records are appended to (JSON lines); unset, `record` does nothing.
+RECORD_ENV: Final = "EXO_SAFETY_RECORD"
+
+
+@dataclass(frozen=True)
+class Case:
+    """One injected fault."""
+
+    injected: str
+    """What the test does to the graph."""
+    expected: str
+    """What must happen."""
+    target: str
+    """Within how long (the reaction bound of the issue), in words."""
+    test: str
+    """`file::function` of the test that injects it ('' while none does)."""
+
+
+CASES: Final = {
+    "estop_service": Case(
+        "`/exo/emergency_stop` called during HOLD (real time)",
+        "driver: zero torque (latched emergency_stop); supervisor FAULT",
+        "one control period at the driver, after the service call arrives",
+        "test_safety.py::test_emergency_stop_service_is_zero_torque_at_once",
+    ),
+    "estop_button": Case(
+        "e-stop button pressed (`/exo/emergency_stop/state` True), then released",
+        "zero torque, FAULT; `/exo/reset_faults` refused while pressed; after the release "
+        "the reset clears the driver and the supervisor holds the measured posture",
+        "one control period at the driver",
+        "test_safety.py::test_emergency_stop_button_latches_until_released",
+    ),
+    "controller_killed_realtime": Case(
+        "impedance controller killed (SIGKILL), real time",
+        "driver: latched setpoint_expired (or deadline_streak), zero torque; supervisor FAULT",
+        "command_timeout_s (0.1 s in the test) plus one period",
+        "test_safety.py::test_missed_deadlines_are_a_latched_fault",
+    ),
+    "controller_killed_lockstep": Case(
+        "impedance controller killed, lockstep",
+        "driver: latched command_missing, the plant stands still; supervisor FAULT; the "
+        "reset is refused while the controller is gone",
+        "lockstep_command_wait_s of wall time (1 s in the test)",
+        "test_safety.py::test_dead_controller_in_lockstep_is_a_driver_fault",
+    ),
+    "driver_killed_realtime": Case(
+        "joint driver killed, real time",
+        "supervisor FAULT (joint driver silent)",
+        "driver_silence_s (0.5 s) plus one supervisor check (0.1 s)",
+        "test_safety.py::test_dead_driver_is_a_fault_within_its_timeout",
+    ),
+    "supervisor_killed_realtime": Case(
+        "trajectory supervisor killed, real time",
+        "controller: latched supervisor_silent (ERROR), PD off, gravity of the measured posture",
+        "supervisor_silence_s (0.5 s) plus one controller check (0.02 s)",
+        "test_safety.py::test_dead_supervisor_is_a_controller_fault_within_its_timeout",
+    ),
+    "gate_closed": Case(
+        "the driver's start gate closed for 1.5 s (on purpose: end of a recorded run)",
+        "no fault: a driver behind its closed gate is not silent",
+        "none (must not fault)",
+        "test_safety.py::test_a_closed_gate_is_not_a_silent_driver",
+    ),
+    "second_controller": Case(
+        "a second impedance controller started on the live graph",
+        "driver: latched second_source naming both controllers, zero torque; supervisor FAULT",
+        "discovery plus one source check (0.2 s)",
+        "test_safety.py::test_second_controller_is_a_fault_naming_both",
+    ),
+    "bringup_killed": Case(
+        "the bringup process killed (SIGKILL) mid-walk",
+        "every node it started gets SIGINT (parent-death signal) and exits",
+        "the nodes' shutdown",
+        "test_bringup_signals.py::test_killed_bringup_leaves_no_node_running",
+    ),
+    "joint_beyond_rom": Case(
+        "a joint driven past its range of motion (plus margin)",
+        "driver: latched position_limit, zero torque; supervisor FAULT",
+        "one control period",
+        "",
+    ),
+    "reference_out_of_rom": Case(
+        "references outside the range of motion or NaN",
+        "controller refuses them (PD off, gravity only, WARN)",
+        "the reference's own callback",
+        "",
+    ),
+    "footplate_dead": Case("footplate sensor dead", "fault, no gait phase", "", ""),
+    "can_bus_off": Case("CAN bus-off on the emulated EPOS4", "quick stop, disable", "", ""),
+    "epos4_emcy": Case("EMCY from the emulated EPOS4", "quick stop, disable", "", ""),
+    "allocator_unreachable": Case(
+        "the cable allocator given an unreachable torque", "bounded tensions, WARN", "", ""
+    ),
+}
+
+
+def record(case: str, measured_s: float | None, note: str = "") -> None:
+    """Record the reaction measured for `case` (seconds; None when nothing is timed).
+
+    Raises:
+        KeyError: an unknown case (the catalogue is the one list).
+    """
+    if case not in CASES:
+        raise KeyError(f"unknown fault case {case!r}")
+    path = os.environ.get(RECORD_ENV)
+    if not path:
+        return
+    line = {
+        "case": case,
+        "measured_s": measured_s,
+        "note": note,
+        "test": os.environ.get("PYTEST_CURRENT_TEST", "").split(" ")[0],
+        "wall_time": time.time(),
+    }
+    with open(path, "a", encoding="utf-8") as handle:
+        handle.write(json.dumps(line) + "\n")
