@@ -125,14 +125,26 @@ def test_loop_is_lockstep(paper_run: dict[str, Any]) -> None:
 
 def test_driver_applies_the_controllers_torque_bit_for_bit(paper_run: dict[str, Any]) -> None:
     """The driver closes the joint-level law on the state the command was computed from:
-    the torque it applies (the next state's effort) is the controller's, to the bit."""
+    the torque it applies (the next state's effort) is the controller's, to the bit, but
+    where that changes faster than the joint guard's rate limit (3000 N·m/s: 3 N·m a
+    period; the step test's deliberate jumps): there it is the last applied torque moved
+    by exactly the limit toward the controller's."""
     data = paper_run["data"]
     period = 1_000_000
-    compared = 0
-    for stamp, (torque, _status) in data["cmd"].items():
+    step_nm = 3000.0 * period * 1e-9
+    compared = limited = 0
+    previous = np.zeros(3)
+    for stamp, (torque, _status) in sorted(data["cmd"].items()):
         applied = data["applied"].get(stamp + period)
         if applied is None:
             continue  # the last command: its period ended the run
-        np.testing.assert_array_equal(applied, torque, err_msg=str(stamp))
+        change = np.asarray(torque) - previous
+        fast = np.abs(change) > step_nm
+        expected = np.where(fast, previous + np.sign(change) * step_nm, torque)
+        np.testing.assert_allclose(applied, expected, rtol=0, atol=1e-12, err_msg=str(stamp))
+        np.testing.assert_array_equal(applied[~fast], np.asarray(torque)[~fast])  # to the bit
+        limited += int(fast.any())
+        previous = np.asarray(applied)
         compared += 1
     assert compared >= len(data["cmd"]) - 1
+    assert 0 < limited < compared / 10, limited  # the steps' first periods, only

@@ -234,7 +234,8 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
     probe.spin(0.2)
     assert all(ros_util.stamp_ns(s.header.stamp) == ros_util.stamp_ns(stamp) for s in states)
     # A valid command for that state is integrated: time advances by one period and the
-    # applied torque is the command's, saturated to the child-safe cap (60 N·m at the hip).
+    # applied torque is the command's, saturated to the child-safe cap (60 N·m at the hip)
+    # and rate-limited from zero (torque_rate_limit_nm_per_s 3000: 3 N·m in the period).
     count = len(states)
     pub.publish(
         JointTorqueCommand(
@@ -254,7 +255,7 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
         s for s in states[count:] if ros_util.stamp_ns(s.header.stamp) > ros_util.stamp_ns(stamp)
     )
     assert ros_util.stamp_ns(after.header.stamp) - ros_util.stamp_ns(stamp) == 1_000_000
-    assert list(after.effort) == pytest.approx([60.0, -1.0, 0.5])
+    assert list(after.effort) == pytest.approx([3.0, -1.0, 0.5])
     assert "rejected torque command" in proc.streamer.tail(200)  # and logged with the reason
 
 

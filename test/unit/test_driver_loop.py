@@ -509,3 +509,125 @@ def test_clearing_a_fault_of_a_dead_loop_faults_again_and_never_looks_healthy() 
     assert fault.at_s == pytest.approx(cleared_at[0] + 0.2, abs=0.003)
     assert loop.health().level is DiagnosticLevel.ERROR
     assert all(not tau.any() for tau in joints.applied[70:])
+
+
+# -- joint guard -----------------------------------------------------------------------------
+
+
+def _guard(**changes: Any) -> Any:
+    from exo_core.safety.guard import GuardConfig, JointGuard
+
+    base: dict[str, Any] = {
+        "names": ("hip", "knee", "ankle"),
+        "position_min_rad": (-0.5,) * N,
+        "position_max_rad": (1.5,) * N,
+        "velocity_limit_rad_s": (5.0,) * N,
+        "torque_rate_limit_nm_per_s": (2000.0,) * N,
+        "position_margin_rad": 0.1,
+        "period_s": PERIOD_NS / 1e9,
+    }
+    return JointGuard(GuardConfig(**{**base, **changes}))
+
+
+class MovableJoints(Joints):
+    """Joints whose measured state a test sets."""
+
+    def __init__(self, periods: int) -> None:
+        super().__init__(periods)
+        self.q = np.zeros(N)
+        self.qd = np.zeros(N)
+
+    def state(self) -> tuple[FloatArray, FloatArray]:
+        return self.q.copy(), self.qd.copy()
+
+
+def _guarded(periods: int, answer: Any) -> tuple[DriverLoop, MovableJoints]:
+    joints = MovableJoints(periods)
+    holder: list[DriverLoop] = []
+
+    def publish(stamp_ns: int, _tau: FloatArray) -> None:
+        answer(holder[0], stamp_ns)
+
+    loop = DriverLoop(config(), joints, publish, Log(), guard=_guard())
+    holder.append(loop)
+    joints.loop = loop
+    return loop, joints
+
+
+def test_guard_rate_limits_the_applied_torque() -> None:
+    """A 10 N·m step command reaches the joints at 2 N·m a period (2000 N·m/s at 1 kHz)."""
+
+    def step(loop: DriverLoop, stamp_ns: int) -> None:
+        loop.submit(JointSetpoint.torque(np.full(N, 10.0), N), stamp_ns)
+
+    loop, joints = _guarded(8, step)
+    run_in_thread(loop)
+    applied = np.array(joints.applied)[:, 0]
+    np.testing.assert_allclose(applied, [2.0, 4.0, 6.0, 8.0, 10.0, 10.0, 10.0, 10.0])
+    assert not loop.latch.active
+
+
+def test_guard_trip_latches_zero_torque_and_clear_is_refused_while_it_persists() -> None:
+    """A joint past its range of motion plus margin latches position_limit at once (zero
+    torque, not ramped down); clear_fault is refused while it stays there."""
+
+    def answer(loop: DriverLoop, stamp_ns: int) -> None:
+        if stamp_ns == 4 * PERIOD_NS:
+            joints.q[1] = 1.5 + 0.1 + 1e-3  # the knee runs past the limit
+        loop.submit(JointSetpoint.torque(np.full(N, 1.0), N), stamp_ns)
+
+    loop, joints = _guarded(100, answer)
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 5.0
+    while not loop.latch.active and time.monotonic() < deadline:
+        time.sleep(0.001)
+    fault = loop.latch.fault
+    assert fault is not None and fault.code is FaultCode.POSITION_LIMIT, fault
+    assert "knee position 91.73 deg is above the limit 91.67 deg" in fault.reason
+    assert np.all(joints.applied[4] == 0.0)  # the period that saw it applied nothing
+    refusal = loop.clear_refusal()
+    assert refusal.startswith("the cause persists: knee position"), refusal
+    joints.q[1] = 1.0
+    assert loop.clear_refusal() == ""
+    assert loop.clear_fault() is not None
+    thread.join(5.0)
+    assert not thread.is_alive()
+    after = np.array(joints.applied[5:8])[:, 0]
+    np.testing.assert_allclose(after, [1.0, 1.0, 1.0])  # ramped in from zero (1 <= 2 a period)
+
+
+def test_guard_nan_state_is_a_fault_not_an_exception() -> None:
+    def answer(loop: DriverLoop, stamp_ns: int) -> None:
+        if stamp_ns == 2 * PERIOD_NS:
+            joints.qd[2] = np.nan
+        loop.submit(JointSetpoint.torque(np.ones(N), N), stamp_ns)
+
+    loop, joints = _guarded(100, answer)
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 5.0
+    while not loop.latch.active and time.monotonic() < deadline:
+        time.sleep(0.001)
+    loop.stop()
+    thread.join(5.0)
+    fault = loop.latch.fault
+    assert fault is not None and fault.code is FaultCode.NON_FINITE_STATE
+    assert fault.reason == "ankle velocity is nan"
+
+
+def test_guard_of_another_joint_count_is_refused() -> None:
+    from exo_core.safety.guard import GuardConfig, JointGuard
+
+    two = JointGuard(
+        GuardConfig(
+            names=("hip", "knee"),
+            position_min_rad=(-1.0, -1.0),
+            position_max_rad=(1.0, 1.0),
+            velocity_limit_rad_s=(5.0, 5.0),
+            torque_rate_limit_nm_per_s=(1000.0, 1000.0),
+            period_s=0.001,
+        )
+    )
+    with pytest.raises(ConfigError, match="2 joints"):
+        DriverLoop(config(), Joints(1), lambda *_: None, Log(), guard=two)

@@ -102,6 +102,7 @@ class ImpedanceControllerNode(Node):
         self._ref_qd: Any = None
         self._ref_stamp_ns: int | None = None
         self._last_ref_wall: float | None = None  # monotonic time of the last reference message
+        self._states_resumed = -np.inf  # first state after a gap (a closed gate, a stall)
         self._pending: tuple[JointState, float] | None = None
         self._last_state_stamp = None
         self._last_state_wall = -np.inf
@@ -284,7 +285,10 @@ class ImpedanceControllerNode(Node):
         return ""
 
     def _on_state(self, msg: JointState) -> None:
-        self._last_state_wall = time.monotonic()
+        now = time.monotonic()
+        if now - self._last_state_wall > self.supervisor_silence_s:
+            self._states_resumed = now  # after a gap (a closed gate): silence counts from here
+        self._last_state_wall = now
         # Latched: gravity only, computed at once (no reference is used, none is awaited).
         if self.lockstep and not self.latch.active and self._ref_in_step(msg):
             self._pending = (msg, self._last_state_wall)
@@ -382,14 +386,15 @@ class ImpedanceControllerNode(Node):
         if (
             not self.lockstep
             and self._last_ref_wall is not None
-            and now - self._last_ref_wall > self.supervisor_silence_s
-            # States still come, so the supervisor (which answers each) is the silent one;
-            # with no states the driver is silent, or stands behind its gate.
-            and now - self._last_state_wall < self.controller.config.state_timeout_s
+            # States come, so the supervisor (which answers each) is the silent one; with
+            # no states the driver is silent, or stands behind its gate, and the silence
+            # counts again only from the first state after the gap.
+            and now - self._last_state_wall < self.supervisor_silence_s
+            and now - max(self._last_ref_wall, self._states_resumed) > self.supervisor_silence_s
         ):
             self._trip(
                 FaultCode.SUPERVISOR_SILENT,
-                f"no reference for {now - self._last_ref_wall:.2f} s "
+                f"no reference for {now - self._last_ref_wall:.2f} s while joint states come "
                 f"(supervisor_silence_s {self.supervisor_silence_s:.2f} s)",
             )
         if self._last_state_stamp is None:

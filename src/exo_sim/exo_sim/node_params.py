@@ -131,6 +131,54 @@ SIM_JOINT_DRIVER: Final = (
         ),
     ),
     ParamSpec(
+        "position_margin_deg",
+        5.0,
+        (
+            "joint guard: a measured position this far past the robot file's range of motion "
+            "latches position_limit (the references stay inside it)"
+        ),
+        range=(0.0, 90.0),
+    ),
+    ParamSpec(
+        "torque_rate_limit_nm_per_s",
+        3000.0,
+        (
+            "joint guard: largest change of the applied torque, N·m/s per joint (3 N·m a 1 ms "
+            "period: the paper's step torques rise in 4-19 ms, a jump to the cap takes 20)"
+        ),
+        range=(1.0, 1.0e7),
+    ),
+    ParamSpec(
+        "oscillation_min_hz",
+        10.0,
+        (
+            "joint guard: lowest frequency of a sustained oscillation that latches "
+            "oscillation (above gait, whose knee reads up to 4 Hz at the fastest stride)"
+        ),
+        range=(0.1, 1000.0),
+    ),
+    ParamSpec(
+        "oscillation_max_hz",
+        200.0,
+        (
+            "joint guard: highest such frequency (capped at a quarter of the control rate; "
+            "one period of delay with the paper's gains oscillates near 170 Hz)"
+        ),
+        range=(0.2, 1000.0),
+    ),
+    ParamSpec(
+        "oscillation_amplitude_deg",
+        1.15,
+        "joint guard: peak-to-peak swing (0.02 rad) a half-cycle must make to count",
+        range=(0.01, 90.0),
+    ),
+    ParamSpec(
+        "oscillation_half_cycles",
+        6,
+        "joint guard: half-cycles in a row inside the band that latch oscillation",
+        range=(2, 1000),
+    ),
+    ParamSpec(
         "diagnostics_period_s",
         1.0,
         "period of /diagnostics",

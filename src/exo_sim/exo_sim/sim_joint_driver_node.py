@@ -26,6 +26,7 @@ Services: /exo/driver/gate (std_srvs/SetBool), /exo/driver/reset, /exo/driver/cl
 from __future__ import annotations
 
 import json
+import math
 import os
 import threading
 import time
@@ -48,10 +49,11 @@ from exo_core.control.joint_impedance import (
 from exo_core.driver.loop import DriverLoop, FloatArray, JointsFault, LoopConfig
 from exo_core.errors import ConfigError, ExoError
 from exo_core.joints import JointOrder
-from exo_core.robot import LegModel, load_robot
+from exo_core.robot import LegModel, RobotSpec, load_robot
 from exo_core.ros import params as ros_params
 from exo_core.ros import util as ros_util
 from exo_core.ros.driver_safety import DriverSafety
+from exo_core.safety.guard import GuardConfig, JointGuard
 from exo_core.safety.latch import FaultCode
 from exo_core.safety.timing import LockstepClock
 from exo_msgs.msg import JointTorqueCommand
@@ -280,13 +282,32 @@ class SimJointDriver(LifecycleNode):
         self.joints = SimulatedJoints(leg, q0, lockstep)
         self.order = JointOrder(self.joints.names)
         self._state_msg = JointState(name=self.joints.names)
-        self.loop = DriverLoop(config, self.joints, self._publish_state, self.get_logger())
+        self.loop = DriverLoop(
+            config, self.joints, self._publish_state, self.get_logger(), guard=self._guard(spec)
+        )
         self.loop.on_fault = lambda _fault: self._diagnose()  # the supervisor hears it at once
         self.get_logger().info(
             f"{spec.name}: {'lockstep' if lockstep else 'realtime'}, period "
             f"{period_s * 1e3:.3f} ms, {plant_config.substeps} substeps, torque limits "
             f"{[round(lim.torque_max_nm, 1) for lim in limits]} N·m"
         )
+
+    def _guard(self, spec: RobotSpec) -> JointGuard:
+        """The joint guard from the robot file and the guard parameters."""
+        p = self.get_parameter
+        period_s = float(p("control_period_s").value)
+        max_hz = min(float(p("oscillation_max_hz").value), 0.25 / period_s)
+        config = GuardConfig.from_robot(
+            spec,
+            period_s=period_s,
+            position_margin_rad=math.radians(float(p("position_margin_deg").value)),
+            torque_rate_limit_nm_per_s=float(p("torque_rate_limit_nm_per_s").value),
+            oscillation_min_hz=float(p("oscillation_min_hz").value),
+            oscillation_max_hz=max_hz,
+            oscillation_amplitude_rad=math.radians(float(p("oscillation_amplitude_deg").value)),
+            oscillation_half_cycles=int(p("oscillation_half_cycles").value),
+        )
+        return JointGuard(config)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start the control thread (its placement applied from the parameters)."""
@@ -401,7 +422,7 @@ class SimJointDriver(LifecycleNode):
     def _on_clear_fault(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         if self.loop is None:
             return self._not_configured(res)
-        refusal = self.safety.clear_refusal()
+        refusal = self.safety.clear_refusal() or self.loop.clear_refusal()
         if refusal:
             res.success, res.message = False, f"clear_fault refused: {refusal}"
             return res

@@ -31,6 +31,12 @@ limit. In lockstep that is the state the command was computed from, so the torqu
 controller's own prediction; in real time it is the newest state, with the setpoint's
 age rule (`setpoint_hold_s`, then the stiffness ramps out until `command_timeout_s`).
 
+Joint guard (exo_core.safety.guard, optional): every applied period the measured state is
+checked (non-finite, beyond the range of motion plus a margin, above the speed limit,
+sustained oscillation), a trip latches its fault, and the torque to apply is rate-limited;
+a latched fault applies zero torque at once (never ramped) and the rate limiter starts
+again from zero, so after a clear the torque ramps in.
+
 Invariants: a latched fault (exo_core.safety.latch) makes every period apply zero torque
 until `clear_fault`; a command older than `command_timeout_s` is never applied (zero
 torque); the start gate, while closed, stops time (nothing is applied or published).
@@ -54,6 +60,7 @@ from exo_core.control.joint_impedance import AgeRule, JointSetpoint, evaluate
 from exo_core.driver.report import ReportCounters, TimingReport
 from exo_core.errors import ConfigError, ExoError
 from exo_core.interfaces import NS_PER_S, DiagnosticLevel
+from exo_core.safety.guard import JointGuard
 from exo_core.safety.latch import Fault, FaultCode, FaultLatch
 from exo_core.safety.timing import DeadlineStatus, StreakCountingMonitor
 
@@ -221,11 +228,13 @@ class DriverLoop:
         *,
         clock: Callable[[], float] = time.monotonic,
         sleep_until: Callable[[float], None] = rt.sleep_until,
+        guard: JointGuard | None = None,
     ) -> None:
         """A loop that has not started.
 
         `clock` is monotonic seconds; `sleep_until` sleeps to a time of that clock (real
-        time); both are injected so tests need not wait.
+        time); both are injected so tests need not wait. `guard`: the joint guard (used
+        by the control thread only), or None for none.
         """
         self.config = config
         self._joints = joints
@@ -251,6 +260,11 @@ class DriverLoop:
         self._limit_nm = np.array(config.effort_limit_nm, dtype=np.float64)
         self._limit_nm.setflags(write=False)
         self._rule = config.age_rule()
+        if guard is not None and guard.config.n_joints != config.n_joints:
+            raise ConfigError(
+                f"the guard has {guard.config.n_joints} joints, the loop {config.n_joints}"
+            )
+        self._guard = guard
         self.joints_lock = threading.Lock()
         """Held while the joints apply a period; hold it to reset them from another thread."""
         # Shared between the node's callbacks and the loop thread (under _cond).
@@ -336,6 +350,18 @@ class DriverLoop:
                     self.on_fault(fault)
                 except Exception as exc:  # reporting must never undo the safe state
                     self._log.error(f"on_fault callback failed: {exc!r}")
+
+    def clear_refusal(self) -> str:
+        """Why clear_fault must be refused now: a guard rule the joints still break.
+
+        Reads the joints' state (any thread; the guard's state rules change nothing).
+        """
+        if self._guard is None:
+            return ""
+        with self.joints_lock:
+            q, qd = self._joints.state()
+        trip = self._guard.state_problem(q, qd)
+        return "" if trip is None else f"the cause persists: {trip.reason}"
 
     def clear_fault(self) -> Fault | None:
         """Clear the latched fault; return it (None if there was none).
@@ -459,6 +485,17 @@ class DriverLoop:
         self._publish_sink(stamp_ns, tau_applied)
 
     def _apply(self, tau: FloatArray) -> FloatArray:
+        guard = self._guard
+        if guard is not None:
+            q, qd = self._joints.state()
+            trip = guard.check(q, qd)
+            if trip is not None:
+                self.fault(FaultCode(trip.kind), trip.reason)
+            if self.latch.active:
+                guard.reset()  # zero at once; after a clear the torque ramps in from zero
+                tau = self._zeros()
+            else:
+                tau = guard.limit(tau, self.config.period_s)
         try:
             with self.joints_lock:
                 applied = self._joints.apply(tau)
@@ -511,6 +548,8 @@ class DriverLoop:
             if self.latch.active:
                 # Latched fault (the plant refuses to step until a reset): offer the state
                 # at the republish rate instead of spinning on it.
+                if self._guard is not None:
+                    self._guard.reset()  # time stands still: the detector starts afresh
                 self._stop.wait(self.config.republish_s)
                 continue
             if not answered:
