@@ -49,7 +49,9 @@ CASES: Final = {
     "controller_killed_realtime": Case(
         "impedance controller killed (SIGKILL), real time",
         "driver: latched setpoint_expired (or deadline_streak), zero torque; supervisor FAULT",
-        "command_timeout_s (0.1 s in the test) plus one period",
+        "command_timeout_s (0.1 s in the test) plus one period once the setpoint watch has "
+        "armed (1 s of fresh setpoints in a row); before that, arm_timeout_s (5 s) from the "
+        "first command (loop_never_closed)",
         "test_safety.py::test_missed_deadlines_are_a_latched_fault",
     ),
     "controller_killed_lockstep": Case(
@@ -91,15 +93,17 @@ CASES: Final = {
     ),
     "joint_beyond_rom": Case(
         "a joint driven past its range of motion (plus margin)",
-        "driver: latched position_limit, zero torque; supervisor FAULT",
+        "driver: latched position_limit, zero torque from the next period; clear_fault "
+        "refused while the joint stays beyond",
         "one control period",
-        "",
+        "test_safety.py::test_joint_past_its_range_is_a_fault_within_one_period",
     ),
     "reference_out_of_rom": Case(
         "references outside the range of motion or NaN",
-        "controller refuses them (PD off, gravity only, WARN)",
-        "the reference's own callback",
-        "",
+        "controller refuses them: the command answering that state has no stiffness "
+        "(gravity only), WARN with the reason; the PD ramps in again on a valid reference",
+        "the command answering the state (lockstep)",
+        "test_safety.py::test_references_outside_the_range_are_refused_at_once",
     ),
     "footplate_dead": Case("footplate sensor dead", "fault, no gait phase", "", ""),
     "can_bus_off": Case("CAN bus-off on the emulated EPOS4", "quick stop, disable", "", ""),

@@ -383,3 +383,180 @@ def _spin_for(probe: Any, seconds: float) -> None:
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         probe.spin(0.05)
+
+
+def test_joint_past_its_range_is_a_fault_within_one_period(group: Any, probe: Any) -> None:
+    """Lockstep, the driver alone, the probe pushing the hip up with 40 N·m: the plant's
+    hard stops sit 10 deg past the range of motion, the guard's limit 2 deg past it. The
+    state first beyond the limit is answered by a period of zero torque (one control
+    period, exactly, in simulated time), position_limit latches, and clear_fault is refused
+    while the hip stays beyond."""
+    import math
+
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    from exo_core.ros import util as ros_util
+    from exo_msgs.msg import JointTorqueCommand
+
+    spec = NODES[("exo_sim", "sim_joint_driver")]
+    params = {
+        **spec.parameters,
+        "hard_stop_margin_deg": "10.0",
+        "position_margin_deg": "2.0",
+        "initial_position_deg": "[85.0, 0.0, 0.0]",
+    }
+    group.start(spec.__class__(**{**spec.__dict__, "parameters": params}))
+    node = probe.node
+    states: list[Any] = []
+    diags: list[Any] = []
+    pub = node.create_publisher(
+        JointTorqueCommand, interfaces.JOINT_TORQUE_COMMAND, ros_util.loop_pub_qos(lockstep=True)
+    )
+    push = [40.0, 0.0, 0.0]
+
+    def answer(msg: Any) -> None:
+        states.append(msg)
+        cmd = JointTorqueCommand(
+            state_stamp=msg.header.stamp, name=["hip", "knee", "ankle"], effort=push
+        )
+        pub.publish(cmd)
+
+    node.create_subscription(JointState, interfaces.JOINT_STATES, answer, ros_util.LOOP_QOS)
+    node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, diags.append, 50)
+
+    def fault_code() -> str:
+        for array in reversed(diags):
+            for status in array.status:
+                if "sim_joint_driver" in status.name:
+                    if status.level != DiagnosticStatus.ERROR:
+                        return ""
+                    return {kv.key: kv.value for kv in status.values}.get(
+                        interfaces.DIAG_FAULT_CODE, ""
+                    )
+        return ""
+
+    wait_until(
+        lambda: fault_code() != "", 60.0, "the driver's fault", probe.spin, group.check_alive
+    )
+    assert fault_code() == FaultCode.POSITION_LIMIT.value
+    limit = math.radians(90.0 + 2.0)
+    by_stamp = {ros_util.stamp_ns(s.header.stamp): s for s in states}
+    stamps = sorted(by_stamp)
+    first = next(t for t in stamps if by_stamp[t].position[0] > limit)
+    period = 1_000_000
+    assert stamps[0] < first, "the hip started beyond the limit"
+    before = by_stamp[first - period]
+    assert before.effort[0] > 0.0  # torque flowed up to the crossing
+    after = by_stamp[first + period]
+    assert list(after.effort) == [0.0, 0.0, 0.0], after.effort  # the very next period
+    crossing_deg = math.degrees(by_stamp[first].position[0])
+    print(f"hip past its limit at {crossing_deg:.2f} deg: zero torque from the next period")
+    client = node.create_client(Trigger, interfaces.DRIVER_CLEAR_FAULT)
+    wait_until(client.service_is_ready, 10.0, "clear_fault", probe.spin)
+    future = client.call_async(Trigger.Request())
+    wait_until(future.done, 10.0, "its answer", probe.spin)
+    res = future.result()
+    assert not res.success and "cause persists: hip position" in res.message, res.message
+    fault_cases.record("joint_beyond_rom", period * 1e-9, "exactly one period, simulated time")
+
+
+def test_references_outside_the_range_are_refused_at_once(group: Any, probe: Any) -> None:
+    """Lockstep, driver and controller, the probe in the supervisor's place answering each
+    state with a reference: one outside the range of motion, and one with a NaN, are each
+    refused by the command answering that very state (no stiffness, gravity only), with the
+    reason on /diagnostics; a valid reference afterwards brings the PD back."""
+    import math
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+
+    from exo_core.interfaces import ControlStatus
+    from exo_core.ros import util as ros_util
+    from exo_msgs.msg import JointReference, JointTorqueCommand
+
+    driver = NODES[("exo_sim", "sim_joint_driver")]
+    driver = driver.__class__(
+        **{**driver.__dict__, "parameters": {**driver.parameters, "start_gated": "true"}}
+    )
+    controller = NODES[("exo_control", "impedance_controller")]
+    group.start(driver)
+    group.start(controller)
+    node = probe.node
+    names = ["hip", "knee", "ankle"]
+    hold = [0.1, -0.2, 0.05]
+    hostile = {
+        400: ([math.radians(200.0), -0.2, 0.05], "hip position 200.0 deg outside"),
+        600: ([0.1, math.nan, 0.05], "non-finite position"),
+    }
+    count = [0]
+    sent: dict[int, str] = {}  # state stamp -> the reason its hostile reference is refused
+    commands: dict[int, Any] = {}
+    diags: list[Any] = []
+    ref_pub = node.create_publisher(
+        JointReference, interfaces.JOINT_REFERENCE, ros_util.loop_pub_qos(lockstep=True)
+    )
+
+    def answer(msg: Any) -> None:
+        count[0] += 1
+        position, reason = hostile.get(count[0], (hold, ""))
+        if reason:
+            sent[ros_util.stamp_ns(msg.header.stamp)] = reason
+        ref = JointReference(name=names, position=position, velocity=[0.0] * 3)
+        ref.header.stamp = msg.header.stamp
+        ref_pub.publish(ref)
+
+    node.create_subscription(JointState, interfaces.JOINT_STATES, answer, ros_util.LOOP_QOS)
+    node.create_subscription(
+        JointTorqueCommand,
+        interfaces.JOINT_TORQUE_COMMAND,
+        lambda m: commands.__setitem__(ros_util.stamp_ns(m.state_stamp), m),
+        ros_util.LOOP_QOS,
+    )
+    node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, diags.append, 50)
+    # Time starts once everyone is connected, so that every state waits for its reference.
+    wait_until(
+        lambda: (
+            not probe.missing(driver)
+            and not probe.missing(controller)
+            and ref_pub.get_subscription_count() > 0
+        ),
+        60.0,
+        "driver and controller connected",
+        probe.spin,
+        group.check_alive,
+    )
+    probe.set_gate(True)
+    wait_until(lambda: count[0] > 1300, 120.0, "1300 states", probe.spin, group.check_alive)
+    assert len(sent) == len(hostile)
+    period = 1_000_000
+    assert all(t in commands for t in sent), "the probe missed a refused command"
+    for stamp in sent:
+        refused = commands[stamp]  # the command answering the hostile reference's state
+        assert list(refused.stiffness) == [0.0, 0.0, 0.0], (stamp, refused.stiffness)
+        assert refused.status == ControlStatus.REFERENCE_MISSING, refused.status
+        # (the probe's own reader may drop one under load: the latest it has before)
+        before = commands[max(t for t in commands if t < stamp - period // 2)]
+        assert before.status != ControlStatus.REFERENCE_MISSING and before.stiffness[0] > 0
+    last = commands[max(commands)]  # 0.7 s after the last refusal: the 0.5 s PD ramp is done
+    assert last.status == ControlStatus.ACTIVE, last.status
+    assert list(last.stiffness) == [80.0, 80.0, 50.0]
+
+    def warned() -> bool:
+        """A WARN with the last refusal's reason, both refusals counted."""
+        for a in diags:
+            for st in a.status:
+                values = {kv.key: kv.value for kv in st.values}
+                level = st.level[0] if isinstance(st.level, bytes) else st.level
+                if (
+                    "impedance_controller" in st.name
+                    and level == 1
+                    and "non-finite position" in st.message
+                    and values.get("refused_references") == "2"
+                ):
+                    return True
+        return False
+
+    wait_until(warned, 10.0, "the controller's WARN", probe.spin)
+    fault_cases.record("reference_out_of_rom", None, "the very command answering it")

@@ -131,6 +131,15 @@ SIM_JOINT_DRIVER: Final = (
         ),
     ),
     ParamSpec(
+        "hard_stop_margin_deg",
+        0.0,
+        (
+            "the plant's mechanical hard stops this far past the robot file's range of motion "
+            "(0: at it); with more than position_margin_deg the joint guard can see overtravel"
+        ),
+        range=(0.0, 45.0),
+    ),
+    ParamSpec(
         "position_margin_deg",
         5.0,
         (

@@ -226,10 +226,13 @@ class SimJointDriver(LifecycleNode):
         model = LegModel(spec)
         period_s = float(p("control_period_s").value)
         lockstep = self._lockstep_param()
+        # The mechanism's hard stops: at the range of motion, or hard_stop_margin_deg past it
+        # (where a real exoskeleton has them, beyond the software range).
+        stop_margin = math.radians(float(p("hard_stop_margin_deg").value))
         limits = tuple(
             JointLimits.from_actuator(
-                j.position_min_rad,
-                j.position_max_rad,
+                j.position_min_rad - stop_margin,
+                j.position_max_rad + stop_margin,
                 j.actuator_speed_limit_rad_s,
                 j.actuator_torque_limit_nm,
                 j.safe_torque_limit_nm,
