@@ -67,6 +67,19 @@ CASES: Final = {
         "driver_silence_s (0.5 s) plus one supervisor check (0.1 s)",
         "test_safety.py::test_dead_driver_is_a_fault_within_its_timeout",
     ),
+    "driver_killed_lockstep": Case(
+        "joint driver killed, lockstep",
+        "supervisor FAULT (joint driver silent)",
+        "lockstep_driver_silence_s of wall time (2 s in the test; 30 s in production: a "
+        "loaded machine is slow, not dead)",
+        "test_safety.py::test_dead_driver_in_lockstep_is_a_fault_within_its_timeout",
+    ),
+    "supervisor_killed_lockstep": Case(
+        "trajectory supervisor killed, lockstep",
+        "controller: latched supervisor_silent, then gravity only at once for every state",
+        "reference_sync_timeout_s of wall time (1 s in the test; 5 s in production)",
+        "test_safety.py::test_dead_supervisor_in_lockstep_is_a_controller_fault",
+    ),
     "supervisor_killed_realtime": Case(
         "trajectory supervisor killed, real time",
         "controller: latched supervisor_silent (ERROR), PD off, gravity of the measured posture",

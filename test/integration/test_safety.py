@@ -366,6 +366,63 @@ def test_dead_controller_in_lockstep_is_a_driver_fault(group: Any, probe: Any) -
     fault_cases.record("controller_killed_lockstep", after_s, f"reset: {res.message}")
 
 
+def _lockstep_loop(group: Any, probe: Any, **params: dict[str, str]) -> Loop:
+    """The lockstep loop, each node with the given extra parameters (by node name)."""
+    specs = []
+    for key in (
+        ("exo_sim", "sim_joint_driver"),
+        ("exo_control", "trajectory_supervisor"),
+        ("exo_control", "impedance_controller"),
+    ):
+        spec = NODES[key]
+        extra = params.get(spec.name, {})
+        specs.append(
+            spec.__class__(**{**spec.__dict__, "parameters": {**spec.parameters, **extra}})
+        )
+    return Loop(group, probe, specs)
+
+
+def test_dead_driver_in_lockstep_is_a_fault_within_its_timeout(group: Any, probe: Any) -> None:
+    """Lockstep: no joint state for lockstep_driver_silence_s of wall time (here 2 s) while
+    holding is FAULT (a loaded machine is slow, not dead: the production bound is 30 s)."""
+    loop = _lockstep_loop(group, probe, trajectory_supervisor={"lockstep_driver_silence_s": "2.0"})
+    t0 = time.monotonic()
+    group.kill("sim_joint_driver")
+    loop.wait(loop.supervisor_faulted, 15.0, "the supervisor in FAULT")
+    after_s = time.monotonic() - t0
+    print(f"driver killed in lockstep: supervisor FAULT after {after_s:.2f} s (limit 2.0 s)")
+    assert "silent" in probe.last_state.fault_reason, probe.last_state.fault_reason
+    assert 2.0 <= after_s < 2.0 + REACTION_BOUND_S
+    fault_cases.record("driver_killed_lockstep", after_s)
+
+
+def test_dead_supervisor_in_lockstep_is_a_controller_fault(group: Any, probe: Any) -> None:
+    """Lockstep: a state whose reference does not come within reference_sync_timeout_s
+    (here 1 s of wall time) latches supervisor_silent; the controller then answers at once
+    with gravity only, so the plant goes on under gravity compensation."""
+    loop = _lockstep_loop(group, probe, impedance_controller={"reference_sync_timeout_s": "1.0"})
+    t0 = time.monotonic()
+    group.kill("trajectory_supervisor")
+
+    def controller_code() -> str:
+        for array in reversed(loop.diags):
+            for status in array.status:
+                if "impedance_controller" in status.name:
+                    return {kv.key: kv.value for kv in status.values}.get(
+                        interfaces.DIAG_FAULT_CODE, ""
+                    )
+        return ""
+
+    loop.wait(lambda: controller_code() != "", 15.0, "the controller's fault")
+    after_s = time.monotonic() - t0
+    print(f"supervisor killed in lockstep: controller fault after {after_s:.2f} s (wait 1.0 s)")
+    assert controller_code() == FaultCode.SUPERVISOR_SILENT.value
+    assert after_s < 1.0 + REACTION_BOUND_S
+    n = len(loop.states)
+    loop.wait(lambda: len(loop.states) > n + 100, 10.0, "time going on, gravity only")
+    fault_cases.record("supervisor_killed_lockstep", after_s)
+
+
 def test_a_closed_gate_is_not_a_silent_driver(group: Any, probe: Any) -> None:
     from std_srvs.srv import SetBool
 
