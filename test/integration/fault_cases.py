@@ -34,7 +34,7 @@ class Case:
 
 CASES: Final = {
     "estop_service": Case(
-        "`/exo/emergency_stop` called during HOLD (real time)",
+        "`/exo/emergency_stop` called during a step test (real time)",
         "driver: zero torque (latched emergency_stop); supervisor FAULT",
         "one control period at the driver, after the service call arrives",
         "test_safety.py::test_emergency_stop_service_is_zero_torque_at_once",
@@ -45,6 +45,19 @@ CASES: Final = {
         "the reset clears the driver and the supervisor holds the measured posture",
         "one control period at the driver",
         "test_safety.py::test_emergency_stop_button_latches_until_released",
+    ),
+    "torque_beyond_limits": Case(
+        "torque commands beyond the cap, with NaN, wrong lengths or unknown joints",
+        "the driver refuses the malformed ones with a reason (time does not advance) and "
+        "saturates a valid one to the child-safe cap",
+        "the command's own period",
+        "test_nodes.py::test_driver_rejects_bad_torque_commands",
+    ),
+    "second_driver": Case(
+        "a second joint driver started on the live graph",
+        "both drivers latch second_source naming both, zero torque; supervisor FAULT",
+        "discovery plus one source check (0.2 s)",
+        "test_safety.py::test_second_driver_is_a_fault_naming_both",
     ),
     "controller_killed_realtime": Case(
         "impedance controller killed (SIGKILL), real time",

@@ -15,6 +15,7 @@ import pytest
 
 from exo_control.bringup.process_group import NodeSpec, wait_until
 
+from . import fault_cases
 from .sockets import non_loopback, process_sockets
 
 pytestmark = pytest.mark.integration
@@ -257,6 +258,7 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
     assert ros_util.stamp_ns(after.header.stamp) - ros_util.stamp_ns(stamp) == 1_000_000
     assert list(after.effort) == pytest.approx([3.0, -1.0, 0.5])
     assert "rejected torque command" in proc.streamer.tail(200)  # and logged with the reason
+    fault_cases.record("torque_beyond_limits", None, f"{len(bad) + len(bad_joint_level)} refused")
 
 
 def test_controller_validates_run_time_parameter_changes(group: Any, probe: Any) -> None:

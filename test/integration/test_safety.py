@@ -201,9 +201,15 @@ REACTION_BOUND_S = 2.0
 
 
 def test_emergency_stop_service_is_zero_torque_at_once(group: Any, probe: Any) -> None:
+    """E-stop during a step test: zero torque at the driver, the supervisor in FAULT."""
     from std_srvs.srv import Trigger
 
     loop = Loop(group, probe)
+    started = probe.call_set_mode(2, "paper_step")  # STEP_TEST
+    assert started.success, started.message
+    loop.wait(lambda: probe.last_state.mode == 2, 5.0, "the step test running")
+    _spin_for(probe, 1.0)  # blending towards the first step
+    assert probe.last_state.mode == 2
     t0 = time.monotonic()
     res = loop.call(Trigger, interfaces.EMERGENCY_STOP, Trigger.Request())
     assert res.success, res.message
@@ -617,3 +623,28 @@ def test_references_outside_the_range_are_refused_at_once(group: Any, probe: Any
 
     wait_until(warned, 10.0, "the controller's WARN", probe.spin)
     fault_cases.record("reference_out_of_rom", None, "the very command answering it")
+
+
+def test_second_driver_is_a_fault_naming_both(group: Any, probe: Any) -> None:
+    loop = Loop(group, probe)
+    second = realtime(("exo_sim", "sim_joint_driver"), **RELAXED)
+    second = second.__class__(**{**second.__dict__, "name": "sim_joint_driver_2"})
+    t0 = time.monotonic()
+    group.start(second)
+    loop.wait(loop.supervisor_faulted, 60.0, "the supervisor in FAULT")
+    t_fault = time.monotonic()
+
+    def both_named(text: str) -> bool:
+        return "/sim_joint_driver," in text and "/sim_joint_driver_2" in text
+
+    loop.wait(
+        lambda: (
+            both_named(probe.last_state.fault_reason)
+            or any(both_named(s.message) for a in loop.diags for s in a.status)
+        ),
+        10.0,
+        "a fault naming both drivers",
+    )
+    loop.wait(lambda: loop.driver_fault_code() != "", 10.0, "the driver's fault")
+    print(f"second driver: supervisor FAULT {1e3 * (t_fault - t0):.0f} ms after its start")
+    fault_cases.record("second_driver", t_fault - t0, "from its process start")
