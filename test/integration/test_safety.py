@@ -372,6 +372,25 @@ def test_dead_controller_in_lockstep_is_a_driver_fault(group: Any, probe: Any) -
     fault_cases.record("controller_killed_lockstep", after_s, f"reset: {res.message}")
 
 
+def _every_sample_qos() -> Any:
+    """A reader that keeps every sample (the probe must see each state and command)."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _pump(probe: Any) -> Any:
+    """A poll that handles up to 500 of the probe's callbacks at a time (one per poll
+    would pace a lockstep loop the probe answers at a few hundred states a second)."""
+
+    def poll(timeout_s: float) -> None:
+        probe.spin(timeout_s)
+        for _ in range(500):
+            probe.spin(0.0)
+
+    return poll
+
+
 def _lockstep_loop(group: Any, probe: Any, **params: dict[str, str]) -> Loop:
     """The lockstep loop, each node with the given extra parameters (by node name)."""
     specs = []
@@ -486,7 +505,7 @@ def test_joint_past_its_range_is_a_fault_within_one_period(group: Any, probe: An
         )
         pub.publish(cmd)
 
-    node.create_subscription(JointState, interfaces.JOINT_STATES, answer, ros_util.LOOP_QOS)
+    node.create_subscription(JointState, interfaces.JOINT_STATES, answer, _every_sample_qos())
     node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, diags.append, 50)
 
     def fault_code() -> str:
@@ -501,10 +520,16 @@ def test_joint_past_its_range_is_a_fault_within_one_period(group: Any, probe: An
         return ""
 
     wait_until(
-        lambda: fault_code() != "", 60.0, "the driver's fault", probe.spin, group.check_alive
+        lambda: fault_code() != "", 60.0, "the driver's fault", _pump(probe), group.check_alive
     )
     assert fault_code() == FaultCode.POSITION_LIMIT.value
     limit = math.radians(90.0 + 2.0)
+
+    def after_crossing() -> bool:  # the fault's diagnostic may come before the next state
+        beyond = [ros_util.stamp_ns(s.header.stamp) for s in states if s.position[0] > limit]
+        return bool(beyond) and any(ros_util.stamp_ns(s.header.stamp) > beyond[0] for s in states)
+
+    wait_until(after_crossing, 10.0, "the state after the crossing", _pump(probe))
     by_stamp = {ros_util.stamp_ns(s.header.stamp): s for s in states}
     stamps = sorted(by_stamp)
     first = next(t for t in stamps if by_stamp[t].position[0] > limit)
@@ -570,12 +595,12 @@ def test_references_outside_the_range_are_refused_at_once(group: Any, probe: Any
         ref.header.stamp = msg.header.stamp
         ref_pub.publish(ref)
 
-    node.create_subscription(JointState, interfaces.JOINT_STATES, answer, ros_util.LOOP_QOS)
+    node.create_subscription(JointState, interfaces.JOINT_STATES, answer, _every_sample_qos())
     node.create_subscription(
         JointTorqueCommand,
         interfaces.JOINT_TORQUE_COMMAND,
         lambda m: commands.__setitem__(ros_util.stamp_ns(m.state_stamp), m),
-        ros_util.LOOP_QOS,
+        _every_sample_qos(),
     )
     node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, diags.append, 50)
     # Time starts once everyone is connected, so that every state waits for its reference.
@@ -591,16 +616,14 @@ def test_references_outside_the_range_are_refused_at_once(group: Any, probe: Any
         group.check_alive,
     )
     probe.set_gate(True)
-    wait_until(lambda: count[0] > 1300, 120.0, "1300 states", probe.spin, group.check_alive)
+    wait_until(lambda: count[0] > 1300, 120.0, "1300 states", _pump(probe), group.check_alive)
     assert len(sent) == len(hostile)
     period = 1_000_000
-    assert all(t in commands for t in sent), "the probe missed a refused command"
     for stamp in sent:
         refused = commands[stamp]  # the command answering the hostile reference's state
         assert list(refused.stiffness) == [0.0, 0.0, 0.0], (stamp, refused.stiffness)
         assert refused.status == ControlStatus.REFERENCE_MISSING, refused.status
-        # (the probe's own reader may drop one under load: the latest it has before)
-        before = commands[max(t for t in commands if t < stamp - period // 2)]
+        before = commands[stamp - period]
         assert before.status != ControlStatus.REFERENCE_MISSING and before.stiffness[0] > 0
     last = commands[max(commands)]  # 0.7 s after the last refusal: the 0.5 s PD ramp is done
     assert last.status == ControlStatus.ACTIVE, last.status
