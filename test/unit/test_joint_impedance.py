@@ -136,3 +136,24 @@ def test_setpoint_arrays_are_read_only() -> None:
 def test_bad_age_rules_are_refused(hold: float, timeout: float) -> None:
     with pytest.raises(ConfigError):
         AgeRule(hold, timeout)
+
+
+def test_joint_order_refuses_huge_name_lists_at_once() -> None:
+    """10 000 names (a hostile message) are refused in microseconds, before any lookup:
+    the duplicate check was quadratic and held a node's thread for seconds."""
+    import time
+
+    from exo_core.errors import JointOrderError
+    from exo_core.joints import MAX_MESSAGE_NAMES, JointOrder
+
+    order = JointOrder(("hip", "knee", "ankle"))
+    names = [f"j{i}" for i in range(10_000)]
+    t0 = time.perf_counter()
+    with pytest.raises(JointOrderError, match="more than any robot has"):
+        order.positions(names)
+    with pytest.raises(JointOrderError, match="more than any robot has"):
+        order.take(names, [0.0] * len(names))
+    assert time.perf_counter() - t0 < 0.01
+    dupes = ["hip"] * MAX_MESSAGE_NAMES
+    with pytest.raises(JointOrderError, match=r"duplicate joint names \['hip'\]"):
+        order.positions(dupes)

@@ -465,3 +465,27 @@ def test_warp_validation():
         CadenceRampIn(GaitReference(), 0.0)
     with pytest.raises(ConfigError):
         SmoothStop(GaitReference(), 0.0, -1.0)
+
+
+def test_a_scenario_file_too_long_or_not_text_is_refused_fast(tmp_path):
+    """A service call may name any file: one past MAX_SCENARIO_BYTES is refused unread
+    (one of 134 kB took seconds to parse on the supervisor's only thread), and bytes
+    that are not UTF-8 are a ConfigError, not an exception out of the callback."""
+    import time
+
+    from exo_control.trajectories import MAX_SCENARIO_BYTES, load_scenario
+
+    big = tmp_path / "big.yaml"
+    segments = "".join(
+        "  - {duration_s: 1.0, hip_deg: 1, knee_deg: -1, ankle_deg: 0}\n" for _ in range(4000)
+    )
+    big.write_text("name: big\nsegments:\n" + segments, encoding="utf-8")
+    assert big.stat().st_size > MAX_SCENARIO_BYTES
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match="longer than"):
+        load_scenario(big)
+    assert time.perf_counter() - t0 < 0.1
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes(b"name: \xe9tape\n")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        load_scenario(latin1)

@@ -36,9 +36,9 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from exo_control.bringup import dds_env
-from exo_control.errors import ControlError
+from exo_control.errors import ControlError, TransitionError
 from exo_control.node_params import TRAJECTORY_SUPERVISOR
-from exo_control.supervisor import Supervisor, SupervisorConfig
+from exo_control.supervisor import Supervisor, SupervisorConfig, check_transition
 from exo_control.trajectories import RangeOfMotion, Scenario, load_scenario
 from exo_core import interfaces
 from exo_core.errors import ConfigError, JointOrderError
@@ -265,11 +265,13 @@ class TrajectorySupervisorNode(Node):
             return res
         now_s = ros_util.stamp_ns(self._last_stamp) * NS
         try:
+            # The table first: a refused change never reads the file it names.
+            check_transition(self.supervisor.mode, mode)
             scenario = self._scenario(req.scenario) if req.scenario else None
             ok, message = self.supervisor.request(
                 mode, scenario, now_s=now_s, q_measured_rad=self._last_q
             )
-        except (ConfigError, ControlError) as exc:
+        except (ConfigError, ControlError, TransitionError) as exc:
             ok, message = False, str(exc)
         res.success, res.message = ok, message
         res.current_mode = int(self.supervisor.mode)

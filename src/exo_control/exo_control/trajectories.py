@@ -465,25 +465,40 @@ def parse_scenario(data: Any, source: str = "<memory>", default_name: str = "") 
     return dataclasses.replace(scenario, source=source)
 
 
+#: Largest scenario file read (bytes): the paper's step test is under 1 kB; a service
+#: call naming a huge file (or one that never ends, such as a /proc file) must not hold
+#: the supervisor's only thread (a 134 kB file took up to 5 s to parse).
+MAX_SCENARIO_BYTES = 16 * 1024
+#: libyaml's loader where PyYAML has it (ten times faster), else the Python one.
+_YAML_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Load one scenario file.
 
     Args:
-        path: A YAML file following config/scenarios/README.md.
+        path: A YAML file following config/scenarios/README.md, at most
+            MAX_SCENARIO_BYTES long.
 
     Returns:
         The scenario; its name defaults to the file stem.
 
     Raises:
-        ConfigError: unreadable file, invalid YAML, or invalid content.
+        ConfigError: unreadable or too long file, not UTF-8, invalid YAML, or invalid
+            content.
     """
     file = Path(path)
     try:
-        text = file.read_text(encoding="utf-8")
+        with file.open("rb") as handle:
+            raw = handle.read(MAX_SCENARIO_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{file}: cannot read scenario ({exc.strerror})") from None
+    if len(raw) > MAX_SCENARIO_BYTES:
+        raise ConfigError(f"{file}: longer than {MAX_SCENARIO_BYTES} bytes: not a scenario")
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(raw.decode("utf-8"), Loader=_YAML_LOADER)
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{file}: not UTF-8 text ({exc.reason})") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{file}: invalid YAML ({exc})") from None
     return parse_scenario(data, str(file), file.stem)

@@ -19,6 +19,9 @@ from exo_core.errors import ConfigError, JointOrderError
 
 #: Joint names of the single-leg exoskeleton, in q order.
 SLE_JOINT_NAMES: Final = ("hip", "knee", "ankle")
+#: A message with more names than this is refused before they are looked at (a hostile
+#: message with 10 000 names held a node's only thread for seconds).
+MAX_MESSAGE_NAMES: Final = 64
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -57,6 +60,10 @@ class JointOrder:
         Raises:
             JointOrderError: the names are not exactly the model's, in some order.
         """
+        if len(names) > MAX_MESSAGE_NAMES:
+            raise JointOrderError(
+                f"{len(names)} joint names, more than any robot has ({MAX_MESSAGE_NAMES})"
+            )
         key = tuple(names)
         if key == self._last_key:
             return self._last_index
@@ -66,12 +73,15 @@ class JointOrder:
             if not isinstance(name, str):
                 raise JointOrderError(f"name[{i}] is not a string: {name!r}")
             strings.append(name)
-        duplicates = sorted({n for n in strings if strings.count(n) > 1})
-        if duplicates:
-            raise JointOrderError(f"duplicate joint names {duplicates}")
-        unknown = [n for n in strings if n not in self.names]
+        if len(set(strings)) != len(strings):
+            seen: set[str] = set()
+            repeated: set[str] = set()
+            for n in strings:
+                (repeated if n in seen else seen).add(n)
+            raise JointOrderError(f"duplicate joint names {sorted(repeated)[:10]}")
+        unknown = [n[:64] for n in strings if n not in self.names]
         if unknown:
-            raise JointOrderError(f"unknown joint names {unknown}, expected {expected}")
+            raise JointOrderError(f"unknown joint names {unknown[:10]}, expected {expected}")
         missing = [n for n in expected if n not in strings]
         if missing:
             raise JointOrderError(f"missing joint names {missing}, expected {expected}")
@@ -97,6 +107,10 @@ class JointOrder:
             raise JointOrderError(f"{what}s are not numbers: {exc}") from None
         if array.ndim != 1:
             raise JointOrderError(f"{what}s must be a flat list, got shape {array.shape}")
+        if len(names) > MAX_MESSAGE_NAMES:
+            raise JointOrderError(
+                f"{len(names)} joint names, more than any robot has ({MAX_MESSAGE_NAMES})"
+            )
         names = list(names)
         for i, name in enumerate(names):
             if not isinstance(name, str):

@@ -117,6 +117,7 @@ def main(args: list[str] | None = None) -> int:
         name, executor_factory = ros_util.executor_from_env(default=preferred)
         executor = executor_factory()
         for node in nodes:
+            ros_util.harden_services(node)
             executor.add_node(node)
         logger = nodes[0].get_logger()
         if dropped:

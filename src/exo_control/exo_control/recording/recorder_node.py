@@ -414,6 +414,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = BagRecorderNode()
         executor = _make_executor(node.executor_name)
+        ros_util.harden_services(node)
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=STOP_POLL_S)

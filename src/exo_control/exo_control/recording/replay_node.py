@@ -50,6 +50,7 @@ from exo_control.recording.replay import (
 from exo_core import interfaces
 from exo_core.errors import ConfigError
 from exo_core.ros import params as ros_params
+from exo_core.ros import util as ros_util
 from exo_core.ros.util import to_stamp
 
 #: History depth of a volatile replay publisher (one second of a 1 kHz topic).
@@ -211,6 +212,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = BagReplayNode()
         executor = SingleThreadedExecutor()
+        ros_util.harden_services(node)
         executor.add_node(node)
         node.start()
         while rclpy.ok() and not node.done.is_set() and not interrupted.is_set():

@@ -10,8 +10,10 @@ from rcl_interfaces.msg import (
     IntegerRange,
     ParameterDescriptor,
     ParameterType,
+    SetParametersResult,
 )
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from exo_core.errors import ConfigError
 from exo_core.params import ParamSpec, spec_map
@@ -48,6 +50,17 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
+def _refuse_unnamed(params: list[Parameter]) -> SetParametersResult:
+    """Refuse a parameter whose name is empty.
+
+    rclpy let one through: an empty name is falsy in its test for undeclared names, and
+    was then declared on the node.
+    """
+    if any(not p.name for p in params):
+        return SetParametersResult(successful=False, reason="a parameter name may not be empty")
+    return SetParametersResult(successful=True)
+
+
 def declare(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     """Declare every parameter of `specs` on `node`; return the values, checked.
 
@@ -57,6 +70,7 @@ def declare(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     Raises:
         ConfigError: a value breaks its spec (the first reason).
     """
+    node.add_on_set_parameters_callback(_refuse_unnamed)
     values: dict[str, Any] = {}
     for spec in spec_map(specs).values():
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default

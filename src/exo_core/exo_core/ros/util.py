@@ -7,6 +7,7 @@ every decision is taken in the ROS-free cores.
 from __future__ import annotations
 
 import gc
+import inspect
 import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
@@ -15,6 +16,7 @@ from typing import Any
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -316,6 +318,65 @@ def apply_placement(node: Node, cpu_list: str, rt_priority: int) -> dict[str, ob
     return placement
 
 
+def _refuse(request: Any, response: Any, reason: str) -> Any:
+    """Fill a service response as a refusal with `reason`, whatever its type."""
+    if hasattr(response, "results") and hasattr(request, "parameters"):  # SetParameters
+        response.results = [
+            SetParametersResult(successful=False, reason=reason) for _ in request.parameters
+        ]
+    if isinstance(getattr(response, "result", None), SetParametersResult):  # ...Atomically
+        response.result = SetParametersResult(successful=False, reason=reason)
+    if hasattr(response, "success"):
+        response.success = False
+    if hasattr(response, "message"):
+        response.message = reason
+    return response
+
+
+def harden_services(node: Node) -> int:
+    """Make every service of `node`, rclpy's own included, refuse instead of raise.
+
+    An exception out of a service callback ends the node's spin, and with it the process:
+    rclpy's parameter services raised on a parameter of unknown type (type 42), and the
+    lifecycle's change_state on a transition id the state machine does not have. Each
+    callback is wrapped so that such a request gets a refusal naming the error (logged),
+    and the node goes on. Returns the number of services wrapped.
+    """
+    wrapped = 0
+    for service in node.services:
+        callback = service.callback
+        if getattr(callback, "_exo_hardened", False):
+            continue
+        name = service.srv_name
+
+        if inspect.iscoroutinefunction(callback):
+
+            async def guarded_async(
+                request: Any, response: Any, cb: Any = callback, n: str = name
+            ) -> Any:
+                try:
+                    return await cb(request, response)
+                except Exception as exc:  # a request must never end the node
+                    node.get_logger().error(f"{n}: request refused, it raised {exc!r}")
+                    return _refuse(request, response, f"refused: {exc}")
+
+            guarded: Any = guarded_async
+        else:
+
+            def guarded_sync(request: Any, response: Any, cb: Any = callback, n: str = name) -> Any:
+                try:
+                    return cb(request, response)
+                except Exception as exc:  # a request must never end the node
+                    node.get_logger().error(f"{n}: request refused, it raised {exc!r}")
+                    return _refuse(request, response, f"refused: {exc}")
+
+            guarded = guarded_sync
+        guarded._exo_hardened = True
+        service.callback = guarded
+        wrapped += 1
+    return wrapped
+
+
 def run_node(
     factory: Callable[[], Node],
     args: list[str] | None = None,
@@ -337,6 +398,7 @@ def run_node(
     code = 0
     try:
         node = factory()
+        harden_services(node)
         if executor_factory is None:
             preferred = str(getattr(node, "preferred_executor", "single"))
             _, executor_factory = executor_from_env(default=preferred)
