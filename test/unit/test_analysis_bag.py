@@ -233,7 +233,8 @@ def _optional_topics(
             feasible=not bad,
         )
         out.append(("/exo/cable_tensions", T0_NS + ms * DT_NS + 70_000, msg, cab_t.__msgtype__))
-    # Diagnostics at 1 Hz: WARN at 2 and 3 s, ERROR at 6 s.
+    # Diagnostics at 1 Hz: WARN at 2 and 3 s, ERROR at 6 s (a latched fault, reset at 7 s).
+    kv_t = store.types["diagnostic_msgs/msg/KeyValue"]
     for s in range(8):
         level, text = (
             (1, "late command")
@@ -242,9 +243,18 @@ def _optional_topics(
             if s == 6
             else (0, "ok")
         )
+        values = [
+            kv_t(key="role", value="controller"),
+            kv_t(key="fault_code", value="position_limit" if s == 6 else ""),
+            kv_t(key="fault_count", value="1" if s >= 6 else "0"),
+        ]
         status = [
             stat_t(
-                level=level, name="impedance_controller", message=text, hardware_id="", values=[]
+                level=level,
+                name="impedance_controller",
+                message=text,
+                hardware_id="",
+                values=values,
             ),
             stat_t(level=0, name="sim_joint_driver", message="ok", hardware_id="", values=[]),
         ]
@@ -365,6 +375,21 @@ def test_cli_on_step_test_bag(tmp_path: Path, store: Typestore, storage: Storage
         ("OK", 7.0),
     ]
 
+    # Safety: the KeyValues survive the bag; the supervisor's FAULT has the same stamp.
+    sf = m["safety"]
+    assert sf["latched_faults"] == 1 and sf["every_node_alive"] is True
+    (fault,) = sf["faults"]
+    assert (fault["t_s"], fault["node"], fault["role"], fault["code"]) == (
+        6.0,
+        "impedance_controller",
+        "controller",
+        "position_limit",
+    )
+    assert fault["fault_count"] == 1 and fault["reason"] == "fault: joint limit"
+    assert fault["supervisor_fault_ms"] == 0.0 and fault["zero_torque_ms"] is None
+    assert sf["nodes"]["sim_joint_driver"]["liveness"] == "alive"
+    assert sf["nodes"]["impedance_controller"]["samples"] == 8
+
     outdir = tmp_path / "report"
     for png in (
         "joint_tracking",
@@ -409,7 +434,7 @@ def test_absent_sections_are_skipped_not_errors(tmp_path: Path, store: Typestore
     write_bag(bag, StoragePlugin.MCAP, store, optional=False)
     code, m = run_cli(bag, tmp_path / "out")
     assert code == 0
-    for section in ("gait", "cables", "faults", "diagnostics", "footplates"):
+    for section in ("gait", "cables", "faults", "diagnostics", "safety", "footplates"):
         assert section in m["skipped"]
         assert section not in m
     assert "absent" in m["skipped"]["gait"]

@@ -132,7 +132,18 @@ def full_bag() -> ExoBagData:
     }
     diagnostics = DiagnosticSeries(
         tuple(
-            DiagnosticSample(T0_NS + s * 500_000_000, "ctl", 1 if s == 3 else 0, "m", "")
+            DiagnosticSample(
+                T0_NS + s * 500_000_000,
+                "ctl",
+                2 if s == 3 else 0,
+                "oscillating" if s == 3 else "m",
+                "",
+                (
+                    ("role", "controller"),
+                    ("fault_code", "oscillation" if s == 3 else ""),
+                    ("fault_count", "1" if s >= 3 else "0"),
+                ),
+            )
             for s in range(8)
         )
     )
@@ -246,6 +257,9 @@ def test_full_bag_computes_every_section_in_report_order() -> None:
     assert m.faults is not None and m.faults.fault_count == 1 and m.faults.fault_periods[0].open
     assert m.cables is not None and m.cables.violation_samples == 5
     assert m.footplates is not None and set(m.footplates.sides) == {"left", "right"}
+    assert m.safety is not None and m.safety.every_node_alive is True
+    (fault,) = m.safety.faults  # the controller's at 1.5 s; the supervisor FAULT at 3.5 s
+    assert (fault.t_s, fault.code, fault.supervisor_fault_ms) == (1.5, "oscillation", 2000.0)
 
 
 def test_states_only_skips_with_the_readers_reasons() -> None:
@@ -260,6 +274,7 @@ def test_states_only_skips_with_the_readers_reasons() -> None:
         Section.FOOTPLATES: "topic /exo/footplate/left absent; topic /exo/footplate/right absent",
         Section.FAULTS: "topic /exo/supervisor_state absent",
         Section.DIAGNOSTICS: "diagnostics not available",
+        Section.SAFETY: "diagnostics not available",
     }
     tree = m.to_dict()
     always = ["schema_version", "bag", "topics", "config", "joint_limits", "loop_timing"]

@@ -36,6 +36,14 @@ class MetricsConfig:
         limit_hysteresis_rad: Extra distance needed to leave the near-limit state.
         tension_tol_n: Tolerance on the cable tension bounds.
         max_events: Longest event list written per kind.
+        supervisor_fault_lead_s: A supervisor FAULT that starts up to this long before a
+            node's fault still answers it (the supervisor may fault on the node's at-once
+            status, stamped with the last state it had, before the status the bag holds).
+        alive_periods: A node is alive to the end when its last status is at most this
+            many of its median status periods before the last joint state.
+        silent_gap_periods: Status gaps longer than this many median periods are silent.
+        min_liveness_samples: Fewer statuses than this leave a node's liveness unknown.
+        zero_torque_tol_nm: Applied torques this small count as zero torque.
     """
 
     period_s: float = 1e-3
@@ -52,6 +60,11 @@ class MetricsConfig:
     limit_hysteresis_rad: float = math.radians(0.5)
     tension_tol_n: float = 1e-6
     max_events: int = 200
+    supervisor_fault_lead_s: float = 0.05
+    alive_periods: float = 3.0
+    silent_gap_periods: float = 5.0
+    min_liveness_samples: int = 3
+    zero_torque_tol_nm: float = 1e-9
 
 
 def config_json(cfg: MetricsConfig) -> dict[str, Any]:

@@ -182,7 +182,7 @@ def footplate_from_table(table: TopicTable, side: str) -> FootplateSeries:
 
 
 def diagnostics_from_table(table: TopicTable) -> DiagnosticSeries:
-    """Flatten a deserialized ``diagnostic_msgs/msg/DiagnosticArray`` topic."""
+    """Flatten a deserialized ``diagnostic_msgs/msg/DiagnosticArray`` topic, KeyValues kept."""
     samples: list[DiagnosticSample] = []
     for msg, receive in zip(table.messages, table.receive_ns.tolist(), strict=True):
         header = getattr(msg, "header", None)
@@ -200,6 +200,10 @@ def diagnostics_from_table(table: TopicTable) -> DiagnosticSeries:
                     level=level_int,
                     message=str(getattr(status, "message", "")),
                     hardware_id=str(getattr(status, "hardware_id", "")),
+                    values=tuple(
+                        (str(getattr(kv, "key", "")), str(getattr(kv, "value", "")))
+                        for kv in getattr(status, "values", ())
+                    ),
                 )
             )
     return DiagnosticSeries(tuple(samples))

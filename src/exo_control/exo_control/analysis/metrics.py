@@ -31,6 +31,7 @@ from exo_control.analysis.sections.faults import FaultMetrics, faults_section
 from exo_control.analysis.sections.footplates import FootplatesSection, footplates_section
 from exo_control.analysis.sections.gait import GaitMetrics, gait_section
 from exo_control.analysis.sections.joint_limits import JointLimitsSection, joint_limits_section
+from exo_control.analysis.sections.safety import SafetySection, safety_section
 from exo_control.analysis.sections.segments import SegmentsSection, segments_section
 from exo_control.analysis.sections.timing import LoopTimingSection, loop_timing_section
 from exo_control.analysis.sections.torque import TorqueSection, torque_section
@@ -98,6 +99,7 @@ class BagMetrics:
         footplates: Foot forces; None without footplate readings.
         faults: Supervisor modes; None without ``/exo/supervisor_state``.
         diagnostics: Diagnostic statuses; None without ``/diagnostics``.
+        safety: Latched faults, reaction times, node liveness; None without ``/diagnostics``.
         skipped: Section to the reason it is None, for exactly the sections that are.
         schema_version: Version of the ``metrics.json`` layout.
     """
@@ -115,6 +117,7 @@ class BagMetrics:
     footplates: FootplatesSection | None = None
     faults: FaultMetrics | None = None
     diagnostics: DiagnosticMetrics | None = None
+    safety: SafetySection | None = None
     skipped: Mapping[Section, str] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
 
@@ -145,6 +148,7 @@ class BagMetrics:
             Section.FOOTPLATES: self.footplates,
             Section.FAULTS: self.faults,
             Section.DIAGNOSTICS: self.diagnostics,
+            Section.SAFETY: self.safety,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -220,6 +224,7 @@ def compute_metrics(data: ExoBagData, cfg: MetricsConfig | None = None) -> BagMe
     footplates = footplates_section(data.footplates)
     faults = faults_section(data, end_s)
     diagnostics = diagnostics_section(data, cfg.max_events)
+    safety = safety_section(data, cfg)
     optional: dict[Section, SectionResult | None] = {
         Section.TRACKING: tracking,
         Section.SEGMENTS: segments,
@@ -229,6 +234,7 @@ def compute_metrics(data: ExoBagData, cfg: MetricsConfig | None = None) -> BagMe
         Section.FOOTPLATES: footplates,
         Section.FAULTS: faults,
         Section.DIAGNOSTICS: diagnostics,
+        Section.SAFETY: safety,
     }
     return BagMetrics(
         bag=bag,
@@ -244,5 +250,6 @@ def compute_metrics(data: ExoBagData, cfg: MetricsConfig | None = None) -> BagMe
         footplates=footplates,
         faults=faults,
         diagnostics=diagnostics,
+        safety=safety,
         skipped={s: skip_reason(data, s) for s, result in optional.items() if result is None},
     )

@@ -26,6 +26,7 @@ from exo_control.analysis.report_sections import (
     render_gait,
     render_joint_limits,
     render_loop_timing,
+    render_safety,
     render_segments,
     render_torque,
     render_tracking,
@@ -134,6 +135,8 @@ def render_markdown(
         lines += render_faults(metrics.faults)
     if metrics.diagnostics is not None:
         lines += render_diagnostics(metrics.diagnostics)
+    if metrics.safety is not None:
+        lines += render_safety(metrics.safety)
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -221,6 +224,8 @@ def summary_text(
     if metrics.diagnostics is not None:
         d = metrics.diagnostics
         out.append(f"  diagnostics: WARN {d.warn_samples}, ERROR {d.error_samples}")
+    if metrics.safety is not None:
+        out.append(f"  safety: {metrics.safety.verdict}")
     for section in Section:
         if section in metrics.skipped:
             out.append(f"  skipped {section.key}: {metrics.skipped[section]}")

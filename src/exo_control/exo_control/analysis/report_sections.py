@@ -1,6 +1,6 @@
 """Markdown of each section of ``report.md``, rendered from the typed section results.
 
-One renderer per section (`render_tracking` ... `render_diagnostics`), each returning
+One renderer per section (`render_tracking` ... `render_safety`), each returning
 the section's lines: heading, tables, then its figures when they were drawn. Headings
 cite the figure of the paper a section reproduces (Sarajchi and Sirlantzis 2023 for the
 single-leg exoskeleton; Prasad, El-Rich, Awad, Agrawal and Khalaf 2023 for C-LREX).
@@ -20,6 +20,7 @@ from exo_control.analysis.sections.faults import FaultMetrics
 from exo_control.analysis.sections.footplates import FootplatesSection
 from exo_control.analysis.sections.gait import GaitMetrics
 from exo_control.analysis.sections.joint_limits import JointLimitsSection
+from exo_control.analysis.sections.safety import SafetySection
 from exo_control.analysis.sections.segments import SegmentsSection
 from exo_control.analysis.sections.timing import LoopTimingSection
 from exo_control.analysis.sections.torque import TorqueSection
@@ -403,4 +404,81 @@ def render_diagnostics(d: DiagnosticMetrics) -> list[str]:
             ["time [s]", "name", "level", "message"],
             [[e.t_s, e.name, e.level, e.message] for e in d.events[:MAX_EVENT_ROWS]],
         )
+    return lines
+
+
+def render_safety(sf: SafetySection) -> list[str]:
+    """The verdict, the latched faults with their reaction times, and each node's liveness."""
+    lines = ["## Safety", "", f"Verdict: **{sf.verdict}**.", ""]
+    if sf.faults:
+        lines += table(
+            [
+                "time [s]",
+                "node",
+                "role",
+                "code",
+                "fault_count",
+                "reason",
+                "to zero torque [ms]",
+                "to supervisor FAULT [ms]",
+            ],
+            [
+                [
+                    f.t_s,
+                    f.node,
+                    f.role or None,
+                    f.code or None,
+                    f.fault_count,
+                    f.reason,
+                    f.zero_torque_ms,
+                    "already in FAULT" if f.supervisor_already_in_fault else f.supervisor_fault_ms,
+                ]
+                for f in sf.faults[:MAX_EVENT_ROWS]
+            ],
+        )
+        if len(sf.faults) > MAX_EVENT_ROWS:
+            lines += [f"({len(sf.faults) - MAX_EVENT_ROWS} more faults in metrics.json)", ""]
+    else:
+        lines += ["No latched fault.", ""]
+    no_sup = "" if sf.supervisor_states else " No supervisor states: no FAULT to time."
+    lines += [f"Reaction times {sf.reaction_rule}.{no_sup}", ""]
+    rows: list[list[Any]] = []
+    for name, v in sf.nodes.items():
+        gap = v.largest_gap
+        rows.append(
+            [
+                name,
+                v.role or None,
+                v.samples,
+                v.median_period_s,
+                gap.duration_s if gap else None,
+                (f"{fmt(gap.start_s)} to end" if gap.to_end else gap.start_s) if gap else None,
+                v.last_s,
+                v.alive_to_end,
+                len(v.silent_gaps),
+                v.liveness.value + (f": {v.note}" if v.note else ""),
+            ]
+        )
+    lines += table(
+        [
+            "node",
+            "role",
+            "statuses",
+            "median period [s]",
+            "largest gap [s]",
+            "gap from [s]",
+            "last [s]",
+            "alive to end",
+            "silent gaps",
+            "liveness",
+        ],
+        rows,
+    )
+    off = (
+        f" {sf.off_clock_samples} status(es) stamped off the joint states' clock (a node "
+        "stamps with its own clock until it has a joint state) are left out."
+        if sf.off_clock_samples
+        else ""
+    )
+    lines += [f"Liveness: {sf.liveness_rule}.{off}", ""]
     return lines

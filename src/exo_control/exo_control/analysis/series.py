@@ -138,13 +138,27 @@ class FootplateSeries:
 
 @dataclass(frozen=True)
 class DiagnosticSample:
-    """One ``DiagnosticStatus`` entry of a ``/diagnostics`` array."""
+    """One ``DiagnosticStatus`` entry of a ``/diagnostics`` array.
+
+    Attributes:
+        stamp_ns: Header stamp of the array.
+        name: Status name (``exo_sim: sim_joint_driver``...).
+        level: ``DiagnosticStatus.level``.
+        message: ``DiagnosticStatus.message`` (a latched fault's reason at ERROR).
+        hardware_id: ``DiagnosticStatus.hardware_id``.
+        values: The status's KeyValues as (key, value) pairs, in message order.
+    """
 
     stamp_ns: int
     name: str
     level: int
     message: str
     hardware_id: str
+    values: tuple[tuple[str, str], ...] = ()
+
+    def value(self, key: str) -> str | None:
+        """The value of the KeyValue `key` (the first one), or None if the status lacks it."""
+        return next((v for k, v in self.values if k == key), None)
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,7 @@ class Section(Enum):
     FOOTPLATES = ("footplates", "Footplates", ("footplate_left", "footplate_right"))
     FAULTS = ("faults", "Supervisor faults", ("supervisor_state",))
     DIAGNOSTICS = ("diagnostics", "Diagnostics", ("diagnostics",))
+    SAFETY = ("safety", "Safety", ("diagnostics",))
 
     def __init__(self, key: str, title: str, roles: tuple[str, ...]) -> None:
         self.key = key
