@@ -163,13 +163,21 @@ class Loop:
                     return status
         return None
 
-    def driver_fault_code(self) -> str:
+    def fault_code(self, node: str) -> str:
+        """The latched fault code in the newest status of `node` ('' while none)."""
         from diagnostic_msgs.msg import DiagnosticStatus
 
-        status = self.driver_status()
-        if status is None or status.level != DiagnosticStatus.ERROR:
-            return ""
-        return {kv.key: kv.value for kv in status.values}.get(interfaces.DIAG_FAULT_CODE, "")
+        for array in reversed(self.diags):
+            for status in array.status:
+                if node in status.name:
+                    if status.level != DiagnosticStatus.ERROR:
+                        return ""
+                    values = {kv.key: kv.value for kv in status.values}
+                    return values.get(interfaces.DIAG_FAULT_CODE, "")
+        return ""
+
+    def driver_fault_code(self) -> str:
+        return self.fault_code("sim_joint_driver")
 
     def driver_level(self) -> int | None:
         status = self.driver_status()
@@ -317,22 +325,13 @@ def test_dead_driver_is_a_fault_within_its_timeout(group: Any, probe: Any) -> No
 def test_dead_supervisor_is_a_controller_fault_within_its_timeout(group: Any, probe: Any) -> None:
     """The controller watches the supervisor: with references gone while states still come
     it latches supervisor_silent (ERROR), PD off, gravity of the measured posture."""
-    from diagnostic_msgs.msg import DiagnosticStatus
 
     loop = Loop(group, probe)
     t0 = time.monotonic()
     group.kill("trajectory_supervisor")
 
     def controller_fault() -> str:
-        for array in reversed(loop.diags):
-            for status in array.status:
-                if "impedance_controller" in status.name:
-                    if status.level != DiagnosticStatus.ERROR:
-                        return ""
-                    return {kv.key: kv.value for kv in status.values}.get(
-                        interfaces.DIAG_FAULT_CODE, ""
-                    )
-        return ""
+        return loop.fault_code("impedance_controller")
 
     loop.wait(lambda: controller_fault() != "", 10.0, "the controller's fault")
     after_s = time.monotonic() - t0
@@ -430,13 +429,7 @@ def test_dead_supervisor_in_lockstep_is_a_controller_fault(group: Any, probe: An
     group.kill("trajectory_supervisor")
 
     def controller_code() -> str:
-        for array in reversed(loop.diags):
-            for status in array.status:
-                if "impedance_controller" in status.name:
-                    return {kv.key: kv.value for kv in status.values}.get(
-                        interfaces.DIAG_FAULT_CODE, ""
-                    )
-        return ""
+        return loop.fault_code("impedance_controller")
 
     loop.wait(lambda: controller_code() != "", 15.0, "the controller's fault")
     after_s = time.monotonic() - t0
@@ -616,7 +609,23 @@ def test_references_outside_the_range_are_refused_at_once(group: Any, probe: Any
         group.check_alive,
     )
     probe.set_gate(True)
-    wait_until(lambda: count[0] > 1300, 120.0, "1300 states", _pump(probe), group.check_alive)
+
+    def driver_error() -> str:
+        for a in reversed(diags):
+            for st in a.status:
+                if "sim_joint_driver" in st.name:
+                    level = st.level[0] if isinstance(st.level, bytes) else st.level
+                    return st.message if level == 2 else ""
+        return ""
+
+    wait_until(
+        lambda: count[0] > 1300 or driver_error() != "",
+        120.0,
+        "1300 states",
+        _pump(probe),
+        group.check_alive,
+    )
+    assert not driver_error(), driver_error()
     assert len(sent) == len(hostile)
     period = 1_000_000
     for stamp in sent:

@@ -444,17 +444,8 @@ class ImpedanceControllerNode(Node):
         return ""
 
     def _on_reset_fault(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        refusal = self.reset_refusal()
-        if refusal:
-            res.success, res.message = False, f"reset refused: {refusal}"
-            return res
-        fault = self.latch.clear()
-        res.success = True
-        res.message = f"cleared: {fault.code.value}: {fault.reason}" if fault else "no fault"
-        if fault is not None:
-            self.get_logger().info(res.message + " (PD ramps in)")
-            self._diagnose()
-        return res
+        # Cleared, the PD ramps in over pd_ramp_s (the trip restarted the ramp).
+        return ros_util.clear_reply(self, res, self.reset_refusal(), self.latch.clear)
 
     def _diagnose(self) -> None:
         parts = self._last_parts

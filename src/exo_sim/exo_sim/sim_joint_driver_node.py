@@ -426,16 +426,7 @@ class SimJointDriver(LifecycleNode):
         if self.loop is None:
             return self._not_configured(res)
         refusal = self.safety.clear_refusal() or self.loop.clear_refusal()
-        if refusal:
-            res.success, res.message = False, f"clear_fault refused: {refusal}"
-            return res
-        fault = self.loop.clear_fault()
-        res.success = True
-        res.message = f"cleared: {fault.code.value}: {fault.reason}" if fault else "no fault"
-        if fault is not None:
-            self.get_logger().info(res.message)
-            self._diagnose()  # the graph sees the clear at once, not at the next period
-        return res
+        return ros_util.clear_reply(self, res, refusal, self.loop.clear_fault)
 
     def _on_gate(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
         """Open (data=true) or close the start gate: time runs only while it is open."""

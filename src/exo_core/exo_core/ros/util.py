@@ -195,18 +195,28 @@ def spin(executor: Any) -> None:
     callbacks with this rclpy (docs/TOOLCHAIN.md). A RuntimeError raised after the
     context was shut down (a take racing the shutdown) ends the spin quietly.
     """
-    try:
-        if type(executor).__name__ == "EventsExecutor":
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
-        else:
-            executor.spin()
-    except RuntimeError:
-        # Under load, a take that races the shutdown of the context fails in pybind11
-        # ("Unable to convert call argument '0' to Python object"; also seen upstream,
-        # ros/joint_state_publisher#117). Once the context is down that is a clean stop.
-        if rclpy.ok():
-            raise
+    failed_takes = 0
+    while True:
+        try:
+            if type(executor).__name__ == "EventsExecutor":
+                while rclpy.ok():
+                    executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT_S)
+            else:
+                executor.spin()
+            return
+        except RuntimeError as exc:
+            # Under load, a take that races the shutdown of the context fails in pybind11
+            # ("Unable to convert call argument '0' to Python object"; also seen upstream,
+            # ros/joint_state_publisher#117). Once the context is down that is a clean
+            # stop; while it is up (a SIGINT being handled, seen once at teardown) one
+            # failed take loses one message, and the node goes on: a crash would leave
+            # its endpoints in the other nodes' graph for the DDS lease.
+            if not rclpy.ok():
+                return
+            if "Unable to convert call argument" not in str(exc) or failed_takes >= 100:
+                raise
+            failed_takes += 1
+            sys.stderr.write(f"spin: a take failed ({exc}); going on\n")
 
 
 def tune_gc_from_env(default: str = "") -> str:
@@ -316,6 +326,28 @@ def apply_placement(node: Node, cpu_list: str, rt_priority: int) -> dict[str, ob
         f"{rt_priority or 'off'}" + (" (with errors)" if errors else "")
     )
     return placement
+
+
+def clear_reply(node: Node, response: Any, refusal: str, clear: Callable[[], Any]) -> Any:
+    """Answer a node's fault-clear service (std_srvs/Trigger) the one way every node does.
+
+    `refusal` non-empty: refused with it, nothing cleared. Else `clear()` runs and returns
+    the fault it cleared (an exo_core.safety.latch.Fault) or None; the answer names it (or
+    says "no fault"), it is logged, and the node's `_diagnose` (if any) publishes the clear
+    at once.
+    """
+    if refusal:
+        response.success, response.message = False, f"refused: {refusal}"
+        return response
+    fault = clear()
+    response.success = True
+    response.message = f"cleared: {fault.code.value}: {fault.reason}" if fault else "no fault"
+    if fault is not None:
+        node.get_logger().info(response.message)
+        diagnose = getattr(node, "_diagnose", None)
+        if callable(diagnose):
+            diagnose()
+    return response
 
 
 def _refuse(request: Any, response: Any, reason: str) -> Any:
