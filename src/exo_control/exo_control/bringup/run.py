@@ -761,7 +761,8 @@ def run(options: RunOptions) -> int:
 
     Ctrl-C gives 130 and SIGTERM 143, after the graph stopped in order and the bag was
     closed (no analysis of an interrupted run); SIGKILL leaves the nodes to their
-    parent-death signal (`process_group`).
+    parent-death signal (`process_group`). A run that ends in a fault or loses a node
+    exits 1, after its bag is analysed.
     """
     status = 0
     if threading.current_thread() is threading.main_thread():
@@ -820,11 +821,23 @@ def run(options: RunOptions) -> int:
             print(f"[bringup] recording incomplete: {problem}", file=sys.stderr, flush=True)
         if not bringup.recording_problems and bringup.released:
             print("[bringup] recording complete: every published message is in the bag", flush=True)
-    if status == 0 and options.analyze and bringup.bag_path is not None and options.run_dir:
+    # A run that failed (a fault, a node that died) is analysed too: its report says which
+    # fault, how fast the graph reacted and which node stopped; the exit code stays 1. An
+    # interrupted run (130, 143) is not.
+    interrupted = status > 128
+    if (
+        not interrupted
+        and options.analyze
+        and bringup.released
+        and bringup.bag_path is not None
+        and bringup.bag_path.exists()
+        and options.run_dir
+    ):
         from exo_control.analysis import cli as analyze
 
         report = options.run_dir / "report"
-        status = analyze.main([str(bringup.bag_path), "-o", str(report)])
+        analysed = analyze.main([str(bringup.bag_path), "-o", str(report)])
+        status = status or analysed
         print(f"[bringup] report: {report}", flush=True)
     if bringup.recording_problems:
         status = status or 1
