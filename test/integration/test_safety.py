@@ -150,7 +150,7 @@ class Loop:
         raise AssertionError("the supervisor never took HOLD")
 
     def wait(self, predicate: Any, timeout_s: float, what: str) -> None:
-        wait_until(predicate, timeout_s, what, self.probe.spin, self.group.check_alive)
+        wait_until(predicate, timeout_s, what, _pump(self.probe), self.group.check_alive)
 
     def torque_flowing(self) -> bool:
         return bool(self.states) and any(abs(e) > 0.01 for e in self.states[-1][1].effort)
