@@ -60,7 +60,7 @@ CASES: Final = {
         "test_safety.py::test_second_driver_is_a_fault_naming_both",
     ),
     "controller_killed_realtime": Case(
-        "impedance controller killed (SIGKILL), real time",
+        "impedance controller killed (SIGKILL) mid-walk, real time",
         "driver: latched setpoint_expired (or deadline_streak), zero torque; supervisor FAULT",
         "command_timeout_s (0.1 s in the test) plus one period once the setpoint watch has "
         "armed (1 s of fresh setpoints in a row); before that, arm_timeout_s (5 s) from the "
@@ -68,33 +68,33 @@ CASES: Final = {
         "test_safety.py::test_missed_deadlines_are_a_latched_fault",
     ),
     "controller_killed_lockstep": Case(
-        "impedance controller killed, lockstep",
+        "impedance controller killed mid-walk, lockstep",
         "driver: latched command_missing, the plant stands still; supervisor FAULT; the "
         "reset is refused while the controller is gone",
         "lockstep_command_wait_s of wall time (1 s in the test)",
         "test_safety.py::test_dead_controller_in_lockstep_is_a_driver_fault",
     ),
     "driver_killed_realtime": Case(
-        "joint driver killed, real time",
+        "joint driver killed mid-walk, real time",
         "supervisor FAULT (joint driver silent)",
         "driver_silence_s (0.5 s) plus one supervisor check (0.1 s)",
         "test_safety.py::test_dead_driver_is_a_fault_within_its_timeout",
     ),
     "driver_killed_lockstep": Case(
-        "joint driver killed, lockstep",
+        "joint driver killed mid-walk, lockstep",
         "supervisor FAULT (joint driver silent)",
         "lockstep_driver_silence_s of wall time (2 s in the test; 30 s in production: a "
         "loaded machine is slow, not dead)",
         "test_safety.py::test_dead_driver_in_lockstep_is_a_fault_within_its_timeout",
     ),
     "supervisor_killed_lockstep": Case(
-        "trajectory supervisor killed, lockstep",
+        "trajectory supervisor killed mid-walk, lockstep",
         "controller: latched supervisor_silent, then gravity only at once for every state",
         "reference_sync_timeout_s of wall time (1 s in the test; 5 s in production)",
         "test_safety.py::test_dead_supervisor_in_lockstep_is_a_controller_fault",
     ),
     "supervisor_killed_realtime": Case(
-        "trajectory supervisor killed, real time",
+        "trajectory supervisor killed mid-walk, real time",
         "controller: latched supervisor_silent (ERROR), PD off, gravity of the measured posture",
         "supervisor_silence_s (0.5 s) plus one controller check (0.02 s)",
         "test_safety.py::test_dead_supervisor_is_a_controller_fault_within_its_timeout",
@@ -116,6 +116,13 @@ CASES: Final = {
         "every node it started gets SIGINT (parent-death signal) and exits",
         "the nodes' shutdown",
         "test_bringup_signals.py::test_killed_bringup_leaves_no_node_running",
+    ),
+    "future_stamp": Case(
+        "one joint state stamped 30 years ahead, from a second publisher (real time)",
+        "supervisor FAULT (second source, time running backwards); once the publisher is "
+        "gone, /exo/reset_faults brings it back to HOLD: not locked in FAULT for good",
+        "the reset as soon as discovery drops the publisher",
+        "test_safety.py::test_a_state_stamped_in_the_future_does_not_lock_the_supervisor",
     ),
     "joint_beyond_rom": Case(
         "a joint driven past its range of motion (plus margin)",

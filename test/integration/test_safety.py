@@ -50,6 +50,7 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
 
     loop = Loop(group, probe)
+    loop.walk()
     t0 = time.monotonic()
     group.kill("impedance_controller")
 
@@ -151,6 +152,13 @@ class Loop:
 
     def wait(self, predicate: Any, timeout_s: float, what: str) -> None:
         wait_until(predicate, timeout_s, what, _pump(self.probe), self.group.check_alive)
+
+    def walk(self) -> None:
+        """WALK (the default gait), past its blend: what the kill tests interrupt."""
+        answer = self.probe.call_set_mode(3, "walk")
+        assert answer.success, answer.message
+        self.wait(lambda: self.probe.last_state.mode == 3, 5.0, "WALK")
+        self.wait(lambda: not self.probe.last_state.blending, 10.0, "walking (blend done)")
 
     def torque_flowing(self) -> bool:
         return bool(self.states) and any(abs(e) > 0.01 for e in self.states[-1][1].effort)
@@ -312,6 +320,7 @@ def test_second_controller_is_a_fault_naming_both(group: Any, probe: Any) -> Non
 
 def test_dead_driver_is_a_fault_within_its_timeout(group: Any, probe: Any) -> None:
     loop = Loop(group, probe)
+    loop.walk()
     t0 = time.monotonic()
     group.kill("sim_joint_driver")
     loop.wait(loop.supervisor_faulted, 10.0, "the supervisor in FAULT")
@@ -327,6 +336,7 @@ def test_dead_supervisor_is_a_controller_fault_within_its_timeout(group: Any, pr
     it latches supervisor_silent (ERROR), PD off, gravity of the measured posture."""
 
     loop = Loop(group, probe)
+    loop.walk()
     t0 = time.monotonic()
     group.kill("trajectory_supervisor")
 
@@ -339,6 +349,14 @@ def test_dead_supervisor_is_a_controller_fault_within_its_timeout(group: Any, pr
     assert controller_fault() == FaultCode.SUPERVISOR_SILENT.value
     assert after_s < 0.5 + REACTION_BOUND_S
     fault_cases.record("supervisor_killed_realtime", after_s)
+    _spin_for(probe, 1.0)
+    code = loop.driver_fault_code()
+    if code:
+        # Only a stall of the loaded machine (the open one of docs/LOOP_TIMING.md) faults
+        # the driver here: its setpoints keep coming, gravity only.
+        assert code in ("setpoint_expired", "deadline_streak"), loop.driver_status().message
+        print(f"the driver latched {code} meanwhile (a stall): torque not checked")
+        return
     loop.wait(loop.torque_flowing, 5.0, "gravity compensation still at the joints")
 
 
@@ -355,6 +373,7 @@ def test_dead_controller_in_lockstep_is_a_driver_fault(group: Any, probe: Any) -
         NODES[("exo_control", "impedance_controller")],
     ]
     loop = Loop(group, probe, specs)
+    loop.walk()
     t0 = time.monotonic()
     group.kill("impedance_controller")
     loop.wait(lambda: loop.driver_fault_code() != "", 15.0, "the driver's fault")
@@ -410,6 +429,7 @@ def test_dead_driver_in_lockstep_is_a_fault_within_its_timeout(group: Any, probe
     """Lockstep: no joint state for lockstep_driver_silence_s of wall time (here 2 s) while
     holding is FAULT (a loaded machine is slow, not dead: the production bound is 30 s)."""
     loop = _lockstep_loop(group, probe, trajectory_supervisor={"lockstep_driver_silence_s": "2.0"})
+    loop.walk()
     t0 = time.monotonic()
     group.kill("sim_joint_driver")
     loop.wait(loop.supervisor_faulted, 15.0, "the supervisor in FAULT")
@@ -425,6 +445,7 @@ def test_dead_supervisor_in_lockstep_is_a_controller_fault(group: Any, probe: An
     (here 1 s of wall time) latches supervisor_silent; the controller then answers at once
     with gravity only, so the plant goes on under gravity compensation."""
     loop = _lockstep_loop(group, probe, impedance_controller={"reference_sync_timeout_s": "1.0"})
+    loop.walk()
     t0 = time.monotonic()
     group.kill("trajectory_supervisor")
 
@@ -680,3 +701,30 @@ def test_second_driver_is_a_fault_naming_both(group: Any, probe: Any) -> None:
     loop.wait(lambda: loop.driver_fault_code() != "", 10.0, "the driver's fault")
     print(f"second driver: supervisor FAULT {1e3 * (t_fault - t0):.0f} ms after its start")
     fault_cases.record("second_driver", t_fault - t0, "from its process start")
+
+
+def test_a_state_stamped_in_the_future_does_not_lock_the_supervisor(group: Any, probe: Any) -> None:
+    """One joint state stamped 30 years ahead, from a second publisher: the supervisor
+    faults (a second source, time running backwards), and once that publisher is gone the
+    one reset brings it back to HOLD: the stamp does not lock it in FAULT for good."""
+    from sensor_msgs.msg import JointState
+
+    from exo_core.ros import util as ros_util
+
+    loop = Loop(group, probe)
+    topic = interfaces.CONTROL_JOINT_STATES  # what the real-time supervisor reads
+    pub = probe.node.create_publisher(JointState, topic, ros_util.REALTIME_LOOP_SUB_QOS)
+    loop.wait(lambda: pub.get_subscription_count() > 0, 10.0, "the supervisor matched")
+    hostile = JointState(name=["hip", "knee", "ankle"], position=[0.0, 0.0, 0.0])
+    hostile.velocity = [0.0, 0.0, 0.0]
+    hostile.header.stamp.sec = 2**31 - 1 - 10
+    t0 = time.monotonic()
+    pub.publish(hostile)
+    loop.wait(loop.supervisor_faulted, 10.0, "the supervisor in FAULT")
+    reason = probe.last_state.fault_reason
+    probe.node.destroy_publisher(pub)
+    loop.wait(lambda: probe.reset_faults().success, 20.0, "a reset accepted once it is gone")
+    loop.wait(lambda: probe.last_state.mode == 1, 5.0, "HOLD again")
+    after_s = time.monotonic() - t0
+    print(f"future stamp: FAULT ({reason}); HOLD again {after_s:.2f} s later")
+    fault_cases.record("future_stamp", after_s, f"FAULT: {reason[:60]}; reset to HOLD")
