@@ -1,10 +1,11 @@
 """An emulated Maxon EPOS4 per joint: CiA 402 drives on canopen LocalNodes over the leg.
 
 The test bed of issue 11's EPOS4 joint driver. One ``canopen.LocalNode`` per joint (hip,
-knee, ankle, in the robot's joint order) on a caller's ``canopen.Network``; each serves a
-small EPOS4-like object dictionary (the CiA 301 communication objects and the CiA 402
-objects of ``exo_core.canopen.cia402``), runs the CiA 402 power state machine on its
-controlword, and turns its target torque into joint torque on one shared
+knee, ankle, in the robot's joint order) on a caller's ``canopen.Network``; each serves the
+small EPOS4-like object dictionary of ``exo_core.canopen.od`` (the CiA 301 communication
+objects and the CiA 402 objects of ``exo_core.canopen.cia402``; the master builds its
+nodes on the same one), runs the CiA 402 power state machine on its controlword, and
+turns its target torque into joint torque on one shared
 :class:`~exo_sim.plant.SimulatedLeg`, built from the robot file as sim_joint_driver builds
 it: the emulated exoskeleton moves like the simulated one. ROS-free; in one process use
 python-can's ``virtual`` interface (one bus object for the emulator's network, another on
@@ -57,10 +58,11 @@ from typing import Final, NamedTuple
 import canopen
 import numpy as np
 from canopen.emcy import EMCY_STRUCT
-from canopen.objectdictionary import ObjectDictionary, ODRecord, ODVariable, datatypes
+from canopen.objectdictionary import ObjectDictionary, ODVariable
 from canopen.sdo.exceptions import SdoAbortedError
 
 from exo_core.canopen import cia402
+from exo_core.canopen import od as epos4_od
 from exo_core.canopen.cia402 import Command, State
 from exo_core.robot import LegModel, load_robot
 from exo_sim.errors import SimConfigError, SimError
@@ -74,29 +76,20 @@ from exo_sim.plant import (
 
 logger = logging.getLogger(__name__)
 
-# -- identity and objects the shared definitions do not hold ---------------------------
+# -- objects: the object dictionary is exo_core.canopen.od's, shared with the master ------
 
-DEVICE_TYPE_CIA402_SERVO: Final = 0x00020192
-"""0x1000: CiA 402 (0x0192), servo drive (0x0002)."""
-VENDOR_ID_MAXON: Final = 0x000000FB
-PRODUCT_CODE_EMULATOR: Final = 0x0000E404
-"""0x1018:2, not an EPOS4 product code: a master can tell the emulator from a drive."""
-REVISION_NUMBER: Final = 0x00010000
-
-_DEVICE_TYPE: Final = (0x1000, 0)
-_IDENTITY: Final = 0x1018
-_RPDO1_COMMUNICATION: Final = 0x1400
-_RPDO1_MAPPING: Final = 0x1600
-_TPDO1_COMMUNICATION: Final = 0x1800
-_TPDO1_MAPPING: Final = 0x1A00
-_SUPPORTED_DRIVE_MODES: Final = (0x6502, 0)
-_INTERPOLATION_TIME_PERIOD: Final = 0x60C2
+_RPDO1_COMMUNICATION: Final = epos4_od.RPDO1_COMMUNICATION
+_RPDO1_MAPPING: Final = epos4_od.RPDO1_MAPPING_INDEX
+_TPDO1_COMMUNICATION: Final = epos4_od.TPDO1_COMMUNICATION
+_TPDO1_MAPPING: Final = epos4_od.TPDO1_MAPPING_INDEX
+RPDO1_MAPPING: Final = epos4_od.RPDO1_MAPPING
+TPDO1_MAPPING: Final = epos4_od.TPDO1_MAPPING
+DEFAULT_QUICK_STOP_OPTION: Final = epos4_od.DEFAULT_QUICK_STOP_OPTION
 
 SUPPORTED_MODES: Final = (0, cia402.MODE_CYCLIC_SYNCHRONOUS_TORQUE)
 """Modes of operation 0x6060 accepts: none, and cyclic synchronous torque (emulated)."""
 QUICK_STOP_OPTIONS: Final = frozenset({0, 1, 2, 5, 6})
 """0x605A values accepted: 0-2 end in SWITCH ON DISABLED, 5-6 stay in QUICK STOP ACTIVE."""
-DEFAULT_QUICK_STOP_OPTION: Final = 2
 
 #: SDO abort codes (CiA 301 Table 22) the emulator answers with.
 ABORT_UNSUPPORTED_ACCESS: Final = 0x06010000
@@ -116,15 +109,6 @@ _RPDO_STRUCT: Final = struct.Struct("<Hh")  # controlword, target torque
 _TPDO_STRUCT: Final = struct.Struct("<Hhi")  # statusword, torque actual, position actual
 
 _Frame = tuple[int, bytes]
-
-
-def _mapping_entry(obj: tuple[int, int], bits: int) -> int:
-    """A PDO mapping entry: index << 16 | subindex << 8 | length in bits."""
-    return obj[0] << 16 | obj[1] << 8 | bits
-
-
-RPDO1_MAPPING: Final = tuple(_mapping_entry(obj, bits) for obj, bits in cia402.RPDO1)
-TPDO1_MAPPING: Final = tuple(_mapping_entry(obj, bits) for obj, bits in cia402.TPDO1)
 
 
 def _wrap_int32(value: int) -> int:
@@ -320,121 +304,24 @@ def error_register_of(code: int) -> int:
 # -- object dictionary -------------------------------------------------------------------
 
 
-def _variable(
-    name: str,
-    obj: tuple[int, int],
-    data_type: int,
-    access: str,
-    default: int,
-    mappable: bool = False,
-) -> ODVariable:
-    var = ODVariable(name, obj[0], obj[1])
-    var.data_type = data_type
-    var.access_type = access
-    var.default = default
-    var.pdo_mappable = mappable
-    return var
-
-
-def _record(name: str, index: int, members: Sequence[ODVariable], count_access: str) -> ODRecord:
-    record = ODRecord(name, index)
-    count = _variable(
-        "Highest sub-index supported", (index, 0), datatypes.UNSIGNED8, count_access, len(members)
-    )
-    for var in (count, *members):
-        record.add_member(var)
-    return record
-
-
-def _interpolation_period(period_s: float) -> tuple[int, int]:
-    """0x60C2 (value, index) with value * 10**index = period, value at most 255."""
-    for exponent in range(-3, -7, -1):
-        value = period_s * 10.0 ** (-exponent)
-        if abs(value - round(value)) < 1e-6 and round(value) <= 255:
-            return round(value), exponent
-    return min(round(period_s * 1e3), 255), -3
-
-
 def build_object_dictionary(drive: DriveParams, period_s: float = 0.001) -> ObjectDictionary:
-    """The object dictionary of one emulated EPOS4, its PDOs preset to the cia402 layout.
-
-    The emulator serves it; a master may build its ``RemoteNode`` on the same one.
+    """The object dictionary of one emulated EPOS4 (``exo_core.canopen.od``).
 
     Args:
         drive: The drive (node id, heartbeat, rated and max torque defaults).
         period_s: Control period, the interpolation time period 0x60C2.
 
     Returns:
-        A new object dictionary.
+        A new object dictionary, its PDOs preset to the cia402 layout.
     """
-    u8, u16, u32 = datatypes.UNSIGNED8, datatypes.UNSIGNED16, datatypes.UNSIGNED32
-    i8, i16, i32 = datatypes.INTEGER8, datatypes.INTEGER16, datatypes.INTEGER32
-    node = drive.node_id
     max_torque = 1000 if drive.max_torque_permille is None else drive.max_torque_permille
-    period_value, period_index = _interpolation_period(period_s)
-    od = ObjectDictionary()  # type: ignore[no-untyped-call]
-    od.node_id = node
-    cst_bit = 1 << (cia402.MODE_CYCLIC_SYNCHRONOUS_TORQUE - 1)
-    heartbeat, quick_stop = cia402.PRODUCER_HEARTBEAT_TIME, cia402.QUICK_STOP_OPTION_CODE
-    for var in (
-        _variable("Device type", _DEVICE_TYPE, u32, "ro", DEVICE_TYPE_CIA402_SERVO),
-        _variable("Error register", cia402.ERROR_REGISTER, u8, "ro", 0),
-        _variable("Producer heartbeat time", heartbeat, u16, "rw", drive.heartbeat_ms),
-        _variable("Error code", cia402.ERROR_CODE, u16, "ro", 0, True),
-        _variable("Controlword", cia402.CONTROLWORD, u16, "rw", 0, True),
-        _variable("Statusword", cia402.STATUSWORD, u16, "ro", 0, True),
-        _variable("Quick stop option code", quick_stop, i16, "rw", DEFAULT_QUICK_STOP_OPTION),
-        _variable("Modes of operation", cia402.MODES_OF_OPERATION, i8, "rw", 0, True),
-        _variable("Modes of operation display", cia402.MODES_OF_OPERATION_DISPLAY, i8, "ro", 0),
-        _variable("Position actual value", cia402.POSITION_ACTUAL_VALUE, i32, "ro", 0, True),
-        _variable("Velocity actual value", cia402.VELOCITY_ACTUAL_VALUE, i32, "ro", 0, True),
-        _variable("Target torque", cia402.TARGET_TORQUE, i16, "rw", 0, True),
-        _variable("Max torque", cia402.MAX_TORQUE, u16, "rw", max_torque, True),
-        _variable(
-            "Motor rated torque", cia402.MOTOR_RATED_TORQUE, u32, "ro", drive.rated_torque_mnm
-        ),
-        _variable("Torque actual value", cia402.TORQUE_ACTUAL_VALUE, i16, "ro", 0, True),
-        _variable("Supported drive modes", _SUPPORTED_DRIVE_MODES, u32, "ro", cst_bit),
-    ):
-        od.add_object(var)
-    identity = (
-        ("Vendor-ID", VENDOR_ID_MAXON),
-        ("Product code", PRODUCT_CODE_EMULATOR),
-        ("Revision number", REVISION_NUMBER),
-        ("Serial number", node),
+    return epos4_od.epos4_object_dictionary(
+        drive.node_id,
+        heartbeat_ms=drive.heartbeat_ms,
+        rated_torque_mnm=drive.rated_torque_mnm,
+        max_torque_permille=max_torque,
+        period_s=period_s,
     )
-    od.add_object(
-        _record(
-            "Identity object",
-            _IDENTITY,
-            [_variable(n, (_IDENTITY, i), u32, "ro", v) for i, (n, v) in enumerate(identity, 1)],
-            "const",
-        )
-    )
-    for name, comm, mapping, cob, entries in (
-        ("RPDO1", _RPDO1_COMMUNICATION, _RPDO1_MAPPING, cia402.COB_RPDO1, RPDO1_MAPPING),
-        ("TPDO1", _TPDO1_COMMUNICATION, _TPDO1_MAPPING, cia402.COB_TPDO1, TPDO1_MAPPING),
-    ):
-        cob_id = _variable("COB-ID used by PDO", (comm, 1), u32, "rw", cob + node)
-        trans = _variable("Transmission type", (comm, 2), u8, "rw", 1)
-        od.add_object(_record(f"{name} communication parameter", comm, [cob_id, trans], "const"))
-        members = [
-            _variable(f"Mapping entry {i}", (mapping, i), u32, "rw", entry)
-            for i, entry in enumerate(entries, 1)
-        ]
-        od.add_object(_record(f"{name} mapping parameter", mapping, members, "rw"))
-    od.add_object(
-        _record(
-            "Interpolation time period",
-            _INTERPOLATION_TIME_PERIOD,
-            [
-                _variable("Interpolation time period value", (0x60C2, 1), u8, "rw", period_value),
-                _variable("Interpolation time index", (0x60C2, 2), i8, "rw", period_index),
-            ],
-            "const",
-        )
-    )
-    return od
 
 
 # -- one drive ---------------------------------------------------------------------------

@@ -46,6 +46,14 @@ class FaultCode(enum.Enum):
     """A measured position or velocity that is NaN or infinite."""
     OSCILLATION = "oscillation"
     """Sustained oscillation of a joint (the loop-delay instability, docs/SAFETY.md)."""
+    DRIVE_FAULT = "drive_fault"
+    """A drive reported a fault (EMCY, statusword fault bit) or left OPERATION ENABLED."""
+    DRIVE_LOST = "drive_lost"
+    """A drive's heartbeat stopped (no heartbeat within the heartbeat timeout)."""
+    BUS_ERROR = "bus_error"
+    """The CAN bus failed: a send or receive error of python-can, bus-off, a closed bus."""
+    PDO_MISSING = "pdo_missing"
+    """A drive's TPDO did not follow the SYNC (more periods in a row than allowed)."""
 
 
 @dataclass(frozen=True)

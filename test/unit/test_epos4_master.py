@@ -1,0 +1,682 @@
+"""The EPOS4 master (exo_drivers.epos4.master) against the emulated drives, virtual bus.
+
+Per test one python-can virtual channel: the emulator (exo_sim.epos4_emulator) on one
+bus object, the master's Epos4Bus on another. Every blocking call runs under a deadline
+in a helper thread (a hang fails the test instead of hanging it). The control cycle is
+stepped in the fault tests (apply, then the TPDOs of its SYNC, then the rest of the
+period: Bench.step), so that a loaded machine does not turn a late TPDO into a miss; it
+runs free in exo_core.driver.loop.DriverLoop in real time at 1 kHz for one second.
+Timing figures go to stdout (pytest -s shows them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any, TypeVar
+
+import can
+import canopen
+import numpy as np
+import pytest
+
+from exo_core import rt
+from exo_core.canopen import cia402
+from exo_core.canopen.cia402 import Command, State
+from exo_core.canopen.od import epos4_object_dictionary, interpolation_period
+from exo_core.control.joint_impedance import JointSetpoint
+from exo_core.driver.loop import DriverLoop, FloatArray, JointsFault, LoopConfig
+from exo_core.errors import ConfigError
+from exo_core.robot import LegModel, load_robot
+from exo_core.safety.latch import FaultCode
+from exo_drivers.epos4.config import Epos4Config, parse_config
+from exo_drivers.epos4.master import (
+    DriveSetupError,
+    Epos4Bus,
+    Epos4Error,
+    ResetRefusedError,
+    _toward_enabled,
+)
+from exo_sim.epos4_emulator import DriveParams, EmulatedExoskeleton
+
+ROBOT = str(Path(__file__).resolve().parents[2] / "config" / "robots" / "sle_paper.yaml")
+SPEC = load_robot(ROBOT)
+MODEL = LegModel(SPEC)
+NAMES = MODEL.joint_names
+PERIOD_S = 0.001
+Q0 = (math.radians(30.0), 0.0, 0.0)
+BITS = 19
+COUNT_RAD = 2 * math.pi / 2**BITS
+LIMITS_NM = tuple(min(j.actuator_torque_limit_nm, j.safe_torque_limit_nm) for j in SPEC.joints)
+#: Short bounds, so that each timeout is seen quickly (10 ms heartbeats), yet long enough
+#: for a loaded machine (the emulator answers from a Python thread).
+TIMING = {
+    "boot_timeout_s": 0.3,
+    "sdo_timeout_s": 0.2,
+    "sdo_retries": 1,
+    "transition_timeout_s": 0.5,
+    "heartbeat_timeout_s": 0.2,
+    "missed_tpdo_limit": 0,
+}
+#: A step of Bench.run waits this long at most for the TPDOs of its SYNC.
+STEP_WAIT_S = 0.1
+#: Hip and ankle EC 90 flat-like, the knee EC 60 flat-like mounted reversed with an
+#: encoder offset (illustrative numbers, as in test_epos4_emulator).
+JOINTS = {
+    "hip": {"node_id": 1, "gear_ratio": 100.0, "rated_torque_mnm": 444.0},
+    "knee": {
+        "node_id": 2,
+        "gear_ratio": 100.0,
+        "rated_torque_mnm": 230.0,
+        "encoder_offset_counts": 12_345,
+        "direction": -1,
+    },
+    "ankle": {"node_id": 3, "gear_ratio": 120.0, "rated_torque_mnm": 444.0},
+}
+DEADLINE_S = 2.0
+#: Plant substeps in the 1 kHz run (the emulator's Python plant is most of its CPU).
+SUBSTEPS = 2
+
+T = TypeVar("T")
+
+
+def make_config(**timing: object) -> Epos4Config:
+    joints = {
+        name: {
+            "encoder_bits": BITS,
+            "encoder_offset_counts": 0,
+            "direction": 1,
+            "heartbeat_ms": 10,
+            **values,
+        }
+        for name, values in JOINTS.items()
+    }
+    raw = {
+        "bus": {"interface": "virtual", "channel": "test", "bitrate": 1_000_000},
+        "timing": {**TIMING, **timing},
+        "joints": joints,
+    }
+    return parse_config(raw, NAMES)
+
+
+def emulated_drives(config: Epos4Config) -> tuple[DriveParams, ...]:
+    return tuple(
+        DriveParams(
+            node_id=j.node_id,
+            gear_ratio=j.gear_ratio,
+            rated_torque_mnm=round(j.rated_torque_mnm),
+            encoder_counts_per_rev=j.counts_per_rev,
+            encoder_offset_counts=j.encoder_offset_counts,
+            direction=j.direction,
+            heartbeat_ms=j.heartbeat_ms,
+        )
+        for j in config.joints
+    )
+
+
+def within(timeout_s: float, call: Callable[[], T]) -> tuple[T, float]:
+    """call() in a thread; its result (or its exception) and the time it took."""
+    box: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            box["value"] = call()
+        except BaseException as exc:
+            box["error"] = exc
+
+    start = time.monotonic()
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    elapsed = time.monotonic() - start
+    assert not thread.is_alive(), f"{call} still running after {timeout_s} s"
+    if "error" in box:
+        raise box["error"]
+    return box["value"], elapsed
+
+
+class Bench:
+    """The emulated leg and the master on one virtual channel."""
+
+    def __init__(
+        self,
+        config: Epos4Config,
+        drives: tuple[DriveParams, ...] | None = None,
+        **emulator_kwargs: Any,
+    ) -> None:
+        self.config = config
+        channel = f"epos4-master-{uuid.uuid4().hex}"
+        self.emu_net = canopen.Network(can.Bus(interface="virtual", channel=channel))
+        self.emu_net.NOTIFIER_CYCLE = 0.01
+        self.emu_net.connect()
+        drives = emulated_drives(config) if drives is None else drives
+        self.exo = EmulatedExoskeleton(self.emu_net, ROBOT, drives, PERIOD_S, Q0, **emulator_kwargs)
+        self.can_bus = can.Bus(interface="virtual", channel=channel)
+        self.bus = Epos4Bus(
+            config,
+            self.can_bus,
+            LIMITS_NM,
+            PERIOD_S,
+            velocity_from_sync_times=False,  # the emulator's time: one period per SYNC
+            notifier_cycle_s=0.01,
+        )
+        self.joints = self.bus.joints
+
+    def up(self) -> None:
+        within(DEADLINE_S, self.bus.configure)
+        within(DEADLINE_S, self.bus.activate)
+
+    def step(self, tau_nm: FloatArray) -> None:
+        """One period, stepped: apply(), then the TPDOs of its SYNC (at most STEP_WAIT_S)
+        and the rest of the period. A late TPDO is thus not a miss on a loaded machine;
+        a TPDO that does not come is."""
+        start = time.monotonic()
+        self.joints.apply(tau_nm)
+        self.joints.wait_tpdos(STEP_WAIT_S)
+        rt.sleep_until(start + PERIOD_S)
+
+    def run(self, periods: int, tau_nm: FloatArray | None = None) -> None:
+        tau = np.zeros(3) if tau_nm is None else tau_nm
+        for _ in range(periods):
+            self.step(tau)
+
+    def run_until_fault(self, max_periods: int = 500) -> tuple[JointsFault, int]:
+        """Steps of zero torque until apply() raises; the fault and the steps it took."""
+        for k in range(1, max_periods + 1):
+            try:
+                self.step(np.zeros(3))
+            except JointsFault as exc:
+                return exc, k
+        raise AssertionError(f"no JointsFault within {max_periods} periods")
+
+    def states(self) -> list[State]:
+        return [self.exo.state(j) for j in range(3)]
+
+    def close(self) -> None:
+        self.bus.close()
+        self.exo.close()
+        self.emu_net.disconnect()
+
+
+@pytest.fixture
+def make_bench() -> Iterator[Callable[..., Bench]]:
+    benches: list[Bench] = []
+
+    def make(start: bool = True, timing: dict[str, object] | None = None, **kw: Any) -> Bench:
+        bench = Bench(make_config(**(timing or {})), **kw)
+        benches.append(bench)
+        if start:
+            bench.exo.start()
+        return bench
+
+    yield make
+    for bench in benches:
+        bench.close()
+
+
+@pytest.fixture
+def bench(make_bench: Callable[..., Bench]) -> Bench:
+    bench = make_bench()
+    bench.up()
+    return bench
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float = 0.5) -> bool:
+    end = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.0005)
+    return True
+
+
+SAFE = {State.QUICK_STOP_ACTIVE, State.SWITCH_ON_DISABLED}
+
+
+# -- pure parts -------------------------------------------------------------------------
+
+
+def test_object_dictionary_is_the_shared_one() -> None:
+    od = epos4_object_dictionary(5, heartbeat_ms=20, rated_torque_mnm=230, period_s=0.002)
+
+    def default(index: int, subindex: int = 0) -> object:
+        var = od.get_variable(index, subindex)
+        assert var is not None, hex(index)
+        return var.default
+
+    assert default(0x1017) == 20 and default(0x6076) == 230
+    assert default(0x1400, 1) == 0x205 and default(0x1800, 1) == 0x185
+    assert default(0x1A00, 3) == 0x60640020  # position actual, 32 bits
+    assert (default(0x60C2, 1), default(0x60C2, 2)) == (2, -3)
+    assert interpolation_period(0.0005) == (5, -4)
+    for bad in ({"node_id": 0}, {"heartbeat_ms": -1}, {"rated_torque_mnm": 0}):
+        kwargs: dict[str, Any] = {"node_id": 1, "heartbeat_ms": 10, "rated_torque_mnm": 1}
+        with pytest.raises(ValueError):
+            epos4_object_dictionary(**{**kwargs, **bad})
+
+
+def test_path_to_operation_enabled_is_canopens_table() -> None:
+    expected = {
+        State.SWITCH_ON_DISABLED: Command.SHUTDOWN,
+        State.READY_TO_SWITCH_ON: Command.SWITCH_ON,
+        State.SWITCHED_ON: Command.ENABLE_OPERATION,
+        State.OPERATION_ENABLED: Command.ENABLE_OPERATION,
+        State.QUICK_STOP_ACTIVE: Command.ENABLE_OPERATION,  # transition 16
+        State.NOT_READY_TO_SWITCH_ON: Command.DISABLE_VOLTAGE,  # automatic
+        State.FAULT_REACTION_ACTIVE: Command.DISABLE_VOLTAGE,
+        State.FAULT: Command.DISABLE_VOLTAGE,  # never a fault reset on the way
+    }
+    for state in State:
+        assert _toward_enabled(state) == expected[state], state
+    assert _toward_enabled(None) == Command.DISABLE_VOLTAGE
+
+
+def test_arguments_are_checked(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench(start=False)
+    other = can.Bus(interface="virtual", channel=f"unused-{uuid.uuid4().hex}")
+    try:
+        with pytest.raises(ConfigError, match="3 torque limits"):
+            Epos4Bus(bench.config, other, LIMITS_NM[:2], PERIOD_S)
+        with pytest.raises(ConfigError, match="torque limit"):
+            Epos4Bus(bench.config, other, (60.0, math.nan, 30.0), PERIOD_S)
+        with pytest.raises(ConfigError, match="period_s"):
+            Epos4Bus(bench.config, other, LIMITS_NM, 0.0)
+        with pytest.raises(ConfigError, match="python-can bus"):
+            Epos4Bus(bench.config, object(), LIMITS_NM, PERIOD_S)  # type: ignore[arg-type]
+    finally:
+        other.shutdown()
+    with pytest.raises(Epos4Error, match="configured"):
+        bench.bus.activate()  # before configure
+    with pytest.raises(Epos4Error, match="not active"):
+        bench.joints.apply(np.zeros(3))
+
+
+# -- bring-up ---------------------------------------------------------------------------
+
+
+def test_bring_up_to_operation_enabled(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench()
+    _, t_configure = within(DEADLINE_S, bench.bus.configure)
+    assert bench.bus.phase == "configured"
+    assert [bench.exo.nmt_state(j) for j in range(3)] == ["PRE-OPERATIONAL"] * 3
+    hip = bench.exo.node("hip")
+    assert hip.sdo[0x6060].raw == cia402.MODE_CYCLIC_SYNCHRONOUS_TORQUE  # type: ignore[union-attr]
+    # 0x6072 from the hip's 60 N·m limit: floor(60 / (0.444 N·m * 100) * 1000).
+    assert hip.sdo[0x6072].raw == 1351  # type: ignore[union-attr]
+    assert hip.sdo[0x1017].raw == 10  # type: ignore[union-attr]
+    _, t_activate = within(DEADLINE_S, bench.bus.activate)
+    print(f"\nconfigure {t_configure * 1e3:.1f} ms, activate {t_activate * 1e3:.1f} ms")
+    assert bench.bus.phase == "active"
+    assert bench.states() == [State.OPERATION_ENABLED] * 3
+    for node in bench.bus.nodes:  # canopen's view: its PDO maps and BaseNode402's cache
+        tpdo, rpdo = node.tpdo[1], node.rpdo[1]
+        assert tpdo.trans_type == rpdo.trans_type == 1 and tpdo.enabled and rpdo.enabled
+        assert [(v.index, v.subindex, v.length) for v in tpdo] == [
+            (*obj, bits) for obj, bits in cia402.TPDO1
+        ]
+        assert [(v.index, v.length) for v in rpdo] == [(0x6040, 16), (0x6071, 16)]
+        assert node.state == "OPERATION ENABLED"
+    assert [bench.exo.nmt_state(j) for j in range(3)] == ["OPERATIONAL"] * 3
+    q, qd = bench.joints.state()
+    assert np.allclose(q, bench.exo.q_rad, atol=1.5 * COUNT_RAD)
+    assert np.all(np.isfinite(qd))
+    assert bench.joints.stamp_ns() > 0
+    assert bench.joints.fault is None
+
+
+def test_constant_torque_through_the_driver_loop(make_bench: Callable[..., Bench]) -> None:
+    """DriverLoop in real time, 1 kHz for 1 s: gravity compensation plus 0.5 N·m, then -0.5."""
+    # The virtual bus's round trip is 0.5 ms typical (the emulator steps a pinocchio
+    # plant in Python), longer on a loaded machine: a late TPDO counts as a miss here.
+    timing = {"missed_tpdo_limit": 100, "heartbeat_timeout_s": 1.0}
+    bench = make_bench(timing=timing, substeps=SUBSTEPS)
+    bench.up()
+    c0 = bench.joints.counters()
+    s0, r0 = c0.syncs_sent, [j.tpdos_received for j in c0.joints]
+    joints, extra_nm, periods = bench.joints, 0.5, 1000
+    config = LoopConfig(
+        n_joints=3,
+        period_ns=round(PERIOD_S * 1e9),
+        lockstep=False,
+        command_timeout_s=0.5,
+        lockstep_command_wait_s=0.05,
+        start_gated=False,
+        deadline_s=0.1,
+        max_consecutive_misses=50,
+        max_miss_ratio=1.0,
+        arm_after_periods=3,
+        arm_timeout_s=0.5,
+        latency_capacity=2000,
+        effort_limit_nm=LIMITS_NM,
+    )
+    published = threading.Event()
+    hip: list[tuple[float, float]] = []
+
+    class Log:
+        def __init__(self) -> None:
+            self.errors: list[str] = []
+
+        def info(self, message: str) -> None:
+            pass
+
+        def warning(self, message: str) -> None:
+            pass
+
+        def error(self, message: str) -> None:
+            self.errors.append(message)
+
+    log = Log()
+
+    def publish(stamp_ns: int, tau_applied: FloatArray) -> None:
+        q, qd = joints.state()
+        hip.append((q[0], qd[0]))
+        sign = 1.0 if len(hip) <= periods // 2 else -1.0
+        tau = MODEL.gravity(q) + np.array([sign * extra_nm, 0.0, 0.0])
+        zero = np.zeros(3)
+        setpoint = JointSetpoint.checked(q, zero, zero, zero, tau, np.full(3, np.inf), 3)
+        loop.submit(setpoint, stamp_ns)
+        if len(hip) >= periods:
+            published.set()
+
+    loop = DriverLoop(config, joints, publish, log)
+    thread = threading.Thread(target=loop.run, daemon=True)
+    start = time.monotonic()
+    thread.start()
+    try:
+        assert published.wait(10.0), "the loop did not run 1000 periods in 10 s"
+    finally:
+        loop.stop()
+        thread.join(1.0)
+    elapsed = time.monotonic() - start
+    assert not thread.is_alive()
+    assert loop.latch.fault is None and not log.errors, log.errors
+    q_mid, qd_mid = hip[periods // 2]
+    q_end, qd_end = hip[-1]
+    assert qd_mid > 0.05 and q_mid > Q0[0]  # lifted by 0.5 N·m above gravity
+    assert qd_end < qd_mid - 0.05  # then braked by 0.5 N·m below it
+
+    # Free-running, a TPDO later than a period counts for the next SYNC (the virtual
+    # bus's round trip exceeds a period at times: the misses below). Once every TPDO has
+    # come, two stepped periods settle that: the master's state is the plant's.
+    def drained() -> bool:
+        c = joints.counters()
+        return all(
+            j.tpdos_received - r == c.syncs_sent - s0 for j, r in zip(c.joints, r0, strict=True)
+        )
+
+    assert wait_until(drained)
+    bench.run(2)
+    q_before = bench.exo.q_rad
+    bench.run(1)
+    q, qd = joints.state()
+    assert np.allclose(q, bench.exo.q_rad, atol=1.5 * COUNT_RAD), (q, bench.exo.q_rad)
+    # The finite difference of the plant's positions over the period, to encoder counts.
+    plant_qd = (bench.exo.q_rad - q_before) / PERIOD_S
+    assert np.allclose(qd, plant_qd, atol=3 * COUNT_RAD / PERIOD_S), (qd, plant_qd)
+    c = joints.counters()
+    assert c.sync_to_tpdo is not None and c.apply_cost is not None
+    print(
+        f"\n{loop.steps} periods in {elapsed:.2f} s; hip {math.degrees(Q0[0]):.1f} -> "
+        f"{math.degrees(q_end):.1f} deg; SYNC-to-TPDO p50 {c.sync_to_tpdo.p50_s * 1e3:.3f} "
+        f"p99 {c.sync_to_tpdo.p99_s * 1e3:.3f} max {c.sync_to_tpdo.max_s * 1e3:.3f} ms; "
+        f"apply p50 {c.apply_cost.p50_s * 1e3:.3f} p99 {c.apply_cost.p99_s * 1e3:.3f} "
+        f"max {c.apply_cost.max_s * 1e3:.3f} ms; missed TPDOs "
+        f"{[j.tpdos_missed for j in c.joints]} of {c.syncs_sent} SYNCs"
+    )
+    assert set(c.values()) >= {"syncs_sent", "sync_to_tpdo_p99_ms", "hip_tpdos_missed"}
+
+
+def test_applied_torque_is_saturated_per_mille(bench: Bench) -> None:
+    applied = bench.joints.apply(np.array([1000.0, -1000.0, 0.01]))
+    assert bench.joints.wait_tpdos(STEP_WAIT_S)
+    # hip 1351 per mille of 44.4 N·m; knee 2608 of 23 N·m (reversed); ankle 0.
+    assert applied[0] == pytest.approx(1351 * 0.0444)
+    assert applied[1] == pytest.approx(-2608 * 0.023)
+    assert applied[2] == 0.0
+    # Torque actual of that period, as the plant applied it (to a per mille).
+    assert np.allclose(bench.joints.measured_torque_nm(), applied, atol=0.05)
+    bench.run(3)
+    assert np.allclose(bench.joints.measured_torque_nm(), 0.0)  # run() sent zeros since
+
+
+def test_bad_torque_is_refused_after_the_safe_state(bench: Bench) -> None:
+    with pytest.raises(ValueError, match="3 finite torques"):
+        bench.joints.apply(np.array([1.0, math.nan, 0.0]))
+    assert bench.joints.fault is not None
+    assert np.array_equal(bench.joints.apply(np.ones(3)), np.zeros(3))  # latched: zeros
+    assert wait_until(lambda: set(bench.states()) <= SAFE)
+    within(DEADLINE_S, bench.bus.reset_faults)  # no drive fault: enabled again
+    assert bench.states() == [State.OPERATION_ENABLED] * 3
+    with pytest.raises(ValueError, match="3 finite torques"):
+        bench.joints.apply(np.ones(2))
+    within(DEADLINE_S, bench.bus.reset_faults)
+    with pytest.raises(ValueError, match="3 finite torques"):
+        bench.joints.apply(["a", "b", "c"])  # type: ignore[arg-type]
+
+
+# -- faults in the cycle ----------------------------------------------------------------
+
+
+def test_emcy_is_a_drive_fault_then_the_safe_state(bench: Bench) -> None:
+    bench.run(20, np.array([5.0, 0.0, 0.0]))
+    bench.exo.following_error("knee")
+    fault, periods = bench.run_until_fault()
+    assert fault.code is FaultCode.DRIVE_FAULT
+    assert "EMCY 0x8611 following error on knee (node 2)" in fault.reason
+    assert periods <= 3
+    assert np.array_equal(bench.joints.apply(np.ones(3)), np.zeros(3))  # no second raise
+    assert wait_until(lambda: bench.exo.state("hip") in SAFE)
+    assert bench.exo.state("ankle") in SAFE
+    assert bench.exo.state("knee") is State.FAULT
+    c = bench.joints.counters()
+    assert c.joints[1].last_emcy == "0x8611 following error" and c.joints[1].emcys == 1
+    assert c.fault.startswith("drive_fault: ")
+
+
+def test_missing_tpdos_beyond_the_limit(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench(timing={"missed_tpdo_limit": 1})
+    bench.up()
+    bench.run(5)
+    bench.exo.drop_next_tpdos("ankle", 10)
+    fault, periods = bench.run_until_fault()
+    assert fault.code is FaultCode.PDO_MISSING
+    assert "ankle (node 3) after 2 SYNC(s) in a row" in fault.reason
+    assert "knee" not in fault.reason
+    assert 2 <= periods <= 3
+    assert wait_until(lambda: set(bench.states()) <= SAFE)
+
+
+def test_heartbeat_loss_is_a_lost_drive(bench: Bench) -> None:
+    bench.run(5)
+    stopped = time.monotonic()
+    bench.exo.stop_heartbeat("hip")
+    fault, _ = bench.run_until_fault()
+    elapsed = time.monotonic() - stopped
+    assert fault.code is FaultCode.DRIVE_LOST
+    assert "no heartbeat from hip (node 1)" in fault.reason
+    timeout = bench.config.timing.heartbeat_timeout_s
+    assert timeout - 0.011 <= elapsed <= timeout + 2 * PERIOD_S + 0.03
+    assert wait_until(lambda: set(bench.states()) <= SAFE)
+
+
+def test_closed_bus_is_a_bus_error(bench: Bench) -> None:
+    bench.run(5)
+    bench.can_bus.shutdown()
+    with pytest.raises(JointsFault) as info:
+        bench.joints.apply(np.zeros(3))
+    assert info.value.code is FaultCode.BUS_ERROR
+    assert "CAN send failed" in info.value.reason
+    assert np.array_equal(bench.joints.apply(np.zeros(3)), np.zeros(3))
+    within(DEADLINE_S, bench.bus.close)  # a gone bus does not make close raise
+
+
+def test_emulated_bus_off_is_every_tpdo_missing(bench: Bench) -> None:
+    """The virtual bus has no acknowledgement: a silent bus shows as no TPDO at all."""
+    bench.run(5)
+    bench.exo.bus_off()
+    fault, periods = bench.run_until_fault()
+    assert fault.code is FaultCode.PDO_MISSING
+    assert fault.reason.startswith("no drive answered the SYNC")
+    assert periods <= 2
+
+
+# -- bring-up failures --------------------------------------------------------------------
+
+
+def test_a_drive_that_never_boots(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench(start=False)
+    bench.exo.never_boot("ankle")
+    bench.exo.start()
+    start = time.monotonic()
+    with pytest.raises(DriveSetupError, match=r"ankle \(node 3\): no boot-up or heartbeat") as info:
+        within(DEADLINE_S, bench.bus.configure)
+    assert info.value.joint == "ankle" and info.value.node_id == 3
+    assert "hip" not in str(info.value)  # the others booted
+    elapsed = time.monotonic() - start
+    timeout = bench.config.timing.boot_timeout_s
+    assert timeout <= elapsed <= timeout + 0.1
+    assert bench.bus.phase == "unconfigured"
+
+
+def test_sdo_timeout_during_configure(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench(timing={"sdo_timeout_s": 0.1})
+    assert wait_until(lambda: bench.joints.counters().joints[1].heartbeats > 0)
+    silenced = threading.Event()
+
+    def silence(can_id: int, data: bytearray, timestamp: float) -> None:
+        if not silenced.is_set():  # after the emulator answered the knee's first SDO
+            silenced.set()
+            bench.exo.stop_answering("knee")
+
+    bench.emu_net.subscribe(0x600 + 2, silence)
+    start = time.monotonic()
+    with pytest.raises(DriveSetupError, match=r"knee \(node 2\): no SDO answer") as info:
+        within(DEADLINE_S, bench.bus.configure)
+    elapsed = time.monotonic() - start
+    t = bench.config.timing
+    assert "0.1 s x 2 attempt(s)" in info.value.reason
+    assert elapsed <= t.sdo_timeout_s * (t.sdo_retries + 1) + 0.15
+
+
+def test_sdo_abort_names_the_code(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench()
+    del bench.exo.node("knee").object_dictionary[0x60C2]  # a drive without the object
+    with pytest.raises(DriveSetupError, match=r"knee \(node 2\): SDO write of interp") as info:
+        within(DEADLINE_S, bench.bus.configure)
+    assert "aborted: 0x06020000 Object does not exist" in info.value.reason
+
+
+def test_wrong_rated_torque_is_refused(make_bench: Callable[..., Bench]) -> None:
+    config = make_config()
+    drives = emulated_drives(config)
+    drives = (drives[0], dataclasses.replace(drives[1], rated_torque_mnm=227), drives[2])
+    bench = make_bench(drives=drives)
+    with pytest.raises(DriveSetupError, match=r"knee \(node 2\).*0x6076\) is 227 mN·m"):
+        within(DEADLINE_S, bench.bus.configure)
+
+
+def test_mode_switch_not_confirmed(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench(timing={"transition_timeout_s": 0.1})
+    # The emulated hip accepts 0x6060 but its display 0x6061 stays at 0 (no mode).
+    bench.exo._drive("hip")._readers[cia402.MODES_OF_OPERATION_DISPLAY] = lambda: 0
+    start = time.monotonic()
+    with pytest.raises(DriveSetupError, match=r"hip \(node 1\): mode 10 .* not confirmed"):
+        within(DEADLINE_S, bench.bus.configure)
+    assert time.monotonic() - start <= 0.1 + 0.2
+
+
+def test_enable_times_out_without_tpdos(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench(timing={"transition_timeout_s": 0.2})
+    within(DEADLINE_S, bench.bus.configure)
+    bench.exo.drop_next_tpdos("ankle", 100_000)
+    start = time.monotonic()
+    with pytest.raises(DriveSetupError, match=r"ankle \(node 3\): enable not done within") as info:
+        within(DEADLINE_S, bench.bus.activate)
+    assert time.monotonic() - start <= 0.2 + 0.1
+    assert "ankle (node 3): no TPDO" in info.value.reason
+    assert bench.bus.phase == "configured"
+    assert wait_until(lambda: set(bench.states()) <= SAFE)  # quick-stopped again
+    assert wait_until(lambda: bench.exo.nmt_state("hip") == "PRE-OPERATIONAL")
+
+
+def test_activate_refuses_a_faulted_drive(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench()
+    within(DEADLINE_S, bench.bus.configure)
+    bench.exo.inject_emcy("hip", 0x2310)
+    with pytest.raises(DriveSetupError, match=r"hip \(node 1\).*fault.*0x2310") as info:
+        within(DEADLINE_S, bench.bus.activate)
+    assert "reset_faults" in str(info.value)
+    assert bench.bus.phase == "configured"
+    assert wait_until(lambda: bench.exo.state("knee") in SAFE)
+    within(DEADLINE_S, bench.bus.reset_faults)  # configured: back to SWITCH ON DISABLED
+    assert bench.states() == [State.SWITCH_ON_DISABLED] * 3
+    within(DEADLINE_S, bench.bus.activate)
+    assert bench.states() == [State.OPERATION_ENABLED] * 3
+
+
+# -- reset and deactivate -------------------------------------------------------------------
+
+
+def test_reset_refused_while_the_cause_persists(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench(timing={"transition_timeout_s": 0.15})
+    bench.up()
+    bench.run(5)
+    bench.exo.inject_emcy("knee", 0x4210, persistent=True)
+    fault, _ = bench.run_until_fault()
+    assert "0x4210 excess temperature (device)" in fault.reason
+    with pytest.raises(ResetRefusedError, match=r"knee \(node 2\).*0x4210.*persists"):
+        within(DEADLINE_S, bench.bus.reset_faults)
+    assert bench.exo.state("knee") is State.FAULT
+    assert State.OPERATION_ENABLED not in bench.states()
+    assert bench.joints.fault is not None  # still latched
+    assert np.array_equal(bench.joints.apply(np.ones(3)), np.zeros(3))
+    bench.exo.clear_fault_cause("knee")
+    _, elapsed = within(DEADLINE_S, bench.bus.reset_faults)
+    assert bench.states() == [State.OPERATION_ENABLED] * 3
+    assert bench.joints.counters().fault == ""  # the latch is cleared
+    assert elapsed < bench.config.timing.transition_timeout_s
+    bench.run(20, np.array([5.0, 0.0, 0.0]))  # commanding again, no fault
+
+
+def test_reset_refused_for_a_lost_drive(bench: Bench) -> None:
+    bench.exo.stop_heartbeat("ankle")
+    fault, _ = bench.run_until_fault()
+    assert fault.code is FaultCode.DRIVE_LOST
+    with pytest.raises(ResetRefusedError, match=r"ankle \(node 3\).*lost"):
+        within(DEADLINE_S, bench.bus.reset_faults)
+    bench.exo.resume_heartbeat("ankle")
+    assert wait_until(lambda: bench.joints.counters().joints[2].heartbeats > 0)
+    time.sleep(0.015)
+    within(DEADLINE_S, bench.bus.reset_faults)
+    assert bench.states() == [State.OPERATION_ENABLED] * 3
+
+
+def test_deactivate_disables_every_drive(bench: Bench) -> None:
+    bench.run(20, np.array([5.0, 0.0, 0.0]))
+    _, elapsed = within(DEADLINE_S, bench.bus.deactivate)
+    print(f"\ndeactivate {elapsed * 1e3:.1f} ms")
+    assert bench.states() == [State.SWITCH_ON_DISABLED] * 3
+    assert [bench.exo.nmt_state(j) for j in range(3)] == ["PRE-OPERATIONAL"] * 3
+    assert bench.bus.phase == "configured"
+    with pytest.raises(Epos4Error, match="not active"):
+        bench.joints.apply(np.zeros(3))
+    within(DEADLINE_S, bench.bus.activate)  # and up again
+    assert bench.states() == [State.OPERATION_ENABLED] * 3
+
+
+def test_deactivate_with_a_silent_drive_is_bounded(make_bench: Callable[..., Bench]) -> None:
+    bench = make_bench(timing={"transition_timeout_s": 0.1, "heartbeat_timeout_s": 0.05})
+    bench.up()
+    bench.exo.stop_answering("ankle")
+    start = time.monotonic()
+    with pytest.raises(DriveSetupError, match=r"ankle \(node 3\)"):
+        within(DEADLINE_S, bench.bus.deactivate)
+    # quick stop, disable voltage, NMT confirmation: one transition timeout each
+    assert time.monotonic() - start <= 3 * bench.config.timing.transition_timeout_s + 0.15
+    assert bench.exo.state("hip") is State.SWITCH_ON_DISABLED
+    assert bench.bus.phase == "configured"
