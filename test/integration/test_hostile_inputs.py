@@ -1293,7 +1293,13 @@ def test_many_joint_names_do_not_stall_a_node(group: Any, probe: Any) -> None:
     in_flight: dict[str, tuple[Any, float]] = {}
     answers_after_refusal = dict.fromkeys(cases, 0)
     deadline = time.monotonic() + 60.0
+    last_sent = time.monotonic()
     while min(answers_after_refusal.values()) < 2 and time.monotonic() < deadline:
+        if time.monotonic() - last_sent > 0.5:  # again to whoever has not said it refused
+            last_sent = time.monotonic()
+            for name, (_, _, msg, _, _) in cases.items():
+                if name not in refused:
+                    pubs[name].publish(msg)
         for name, (client, srv_type) in clients.items():
             pending = in_flight.get(name)
             if pending is not None and not pending[0].done():
