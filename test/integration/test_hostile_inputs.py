@@ -57,7 +57,7 @@ from hypothesis import strategies as st
 from exo_control.bringup.process_group import wait_until
 from exo_core import interfaces
 
-from .test_nodes import NODES, ROBOT
+from .test_nodes import JOINT_LEVEL, NODES, ROBOT
 from .test_safety import RELAXED, Loop, realtime
 
 pytestmark = pytest.mark.integration
@@ -875,14 +875,7 @@ def _hostile_commands(rng: random.Random) -> list[tuple[Any, bool]]:
 
     nan, inf = float("nan"), float("inf")
     zeros = [0.0, 0.0, 0.0]
-    level = {
-        "position": zeros,
-        "velocity": zeros,
-        "stiffness": [80.0, 80.0, 50.0],
-        "damping": [12.0, 12.0, 2.0],
-        "effort_feedforward": zeros,
-        "effort_limit": [60.0, 60.0, 30.0],
-    }
+    level = {k: list(v) for k, v in JOINT_LEVEL.items()}
 
     def cmd(names: list[str], effort: list[float], **fields: Any) -> Any:
         return JointTorqueCommand(name=names, effort=effort, **fields)

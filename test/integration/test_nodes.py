@@ -20,6 +20,17 @@ from .sockets import non_loopback, process_sockets
 
 pytestmark = pytest.mark.integration
 
+#: A valid joint-level command's fields (the paper's gains, the child-safe caps), for
+#: tests that spoil one field at a time.
+JOINT_LEVEL = {
+    "position": [0.0, 0.0, 0.0],
+    "velocity": [0.0, 0.0, 0.0],
+    "stiffness": [80.0, 80.0, 50.0],
+    "damping": [12.0, 12.0, 2.0],
+    "effort_feedforward": [0.0, 0.0, 0.0],
+    "effort_limit": [60.0, 60.0, 30.0],
+}
+
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros_ws" / "install"
 ROBOT = ROOT / "config" / "robots" / "sle_paper.yaml"
@@ -186,14 +197,7 @@ def test_driver_rejects_bad_torque_commands(group: Any, probe: Any) -> None:
         (names, [1.0, 2.0], "2 efforts"),
     ]
     zeros = [0.0, 0.0, 0.0]
-    joint_level = {
-        "position": zeros,
-        "velocity": zeros,
-        "stiffness": [80.0, 80.0, 50.0],
-        "damping": [12.0, 12.0, 2.0],
-        "effort_feedforward": zeros,
-        "effort_limit": [60.0, 60.0, 30.0],
-    }
+    joint_level = dict(JOINT_LEVEL)
     bad_joint_level = [
         ({**joint_level, "stiffness": [80.0, math.nan, 50.0]}, "stiffness[1] is nan"),
         ({**joint_level, "damping": [12.0, 12.0]}, "2 dampings"),

@@ -145,6 +145,16 @@ def run_in_thread(loop: DriverLoop, timeout_s: float = 10.0) -> None:
         pytest.fail("the loop did not end")
 
 
+def _start_until_latched(loop: DriverLoop, timeout_s: float = 5.0) -> threading.Thread:
+    """Start the loop in a thread; return it once a fault latched (or after `timeout_s`)."""
+    thread = threading.Thread(target=loop.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + timeout_s
+    while not loop.latch.active and time.monotonic() < deadline:
+        time.sleep(0.001)
+    return thread
+
+
 # -- configuration -------------------------------------------------------------------------
 
 
@@ -194,11 +204,7 @@ def test_lockstep_missing_command_latches_a_fault_and_time_stops() -> None:
             answer_all(loop, stamp_ns)
 
     loop, joints, log, published = make(config(), 8, answer_but_the_fifth)
-    thread = threading.Thread(target=loop.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 5.0
-    while not loop.latch.active and time.monotonic() < deadline:
-        time.sleep(0.001)
+    thread = _start_until_latched(loop)
     fault = loop.latch.fault
     assert fault is not None and fault.code is FaultCode.COMMAND_MISSING
     assert "t=0.005 s" in fault.reason
@@ -577,11 +583,7 @@ def test_guard_trip_latches_zero_torque_and_clear_is_refused_while_it_persists()
         loop.submit(JointSetpoint.torque(np.full(N, 1.0), N), stamp_ns)
 
     loop, joints = _guarded(100, answer)
-    thread = threading.Thread(target=loop.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 5.0
-    while not loop.latch.active and time.monotonic() < deadline:
-        time.sleep(0.001)
+    thread = _start_until_latched(loop)
     fault = loop.latch.fault
     assert fault is not None and fault.code is FaultCode.POSITION_LIMIT, fault
     assert "knee position 91.73 deg is above the limit 91.67 deg" in fault.reason
@@ -604,11 +606,7 @@ def test_guard_nan_state_is_a_fault_not_an_exception() -> None:
         loop.submit(JointSetpoint.torque(np.ones(N), N), stamp_ns)
 
     loop, joints = _guarded(100, answer)
-    thread = threading.Thread(target=loop.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 5.0
-    while not loop.latch.active and time.monotonic() < deadline:
-        time.sleep(0.001)
+    thread = _start_until_latched(loop)
     loop.stop()
     thread.join(5.0)
     fault = loop.latch.fault
