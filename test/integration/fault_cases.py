@@ -124,6 +124,21 @@ CASES: Final = {
         "the reset as soon as discovery drops the publisher",
         "test_safety.py::test_a_state_stamped_in_the_future_does_not_lock_the_supervisor",
     ),
+    "reference_jump": Case(
+        "references that jump (the paper's step test, lockstep: Kp times a 20-40 deg step)",
+        "the driver applies the controller's torque to the bit, except that a change above "
+        "the torque-rate limit (3 N·m a period) is applied at exactly the limit",
+        "every period",
+        "test_closed_loop.py::test_driver_applies_the_controllers_torque_bit_for_bit",
+    ),
+    "malformed_flood": Case(
+        "about 2 s each of hostile references and torque commands from a second publisher "
+        "(unknown, duplicate, empty names; wrong lengths; NaN, inf, 1e308; bad stamps)",
+        "every node alive; the only fault is the second source naming the intruder; once "
+        "it is gone the one reset brings HOLD and torque back",
+        "–",
+        "test_hostile_inputs.py::test_topics_survive_hostile_messages",
+    ),
     "joint_beyond_rom": Case(
         "a joint driven past its range of motion (plus margin)",
         "driver: latched position_limit, zero torque from the next period; clear_fault "

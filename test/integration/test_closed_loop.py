@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from . import fault_cases
+
 pytestmark = pytest.mark.integration
 
 
@@ -148,3 +150,4 @@ def test_driver_applies_the_controllers_torque_bit_for_bit(paper_run: dict[str, 
         compared += 1
     assert compared >= len(data["cmd"]) - 1
     assert 0 < limited < compared / 10, limited  # the steps' first periods, only
+    fault_cases.record("reference_jump", None, f"{limited} of {compared} periods rate-limited")

@@ -57,6 +57,7 @@ from hypothesis import strategies as st
 from exo_control.bringup.process_group import wait_until
 from exo_core import interfaces
 
+from . import fault_cases
 from .test_nodes import JOINT_LEVEL, NODES, ROBOT
 from .test_safety import RELAXED, Loop, realtime
 
@@ -1110,6 +1111,7 @@ def test_topics_survive_hostile_messages(graph: Graph) -> None:
     answer = graph.probe.call_set_mode(HOLD)
     assert not answer.success and "already in HOLD" in answer.message, answer
     print(f"topic batteries: {time.monotonic() - t0:.1f} s")
+    fault_cases.record("malformed_flood", None, "second-source fault only, then reset to HOLD")
 
 
 # -- bugs found by this file, fixed: each test failed before its fix --------------------
