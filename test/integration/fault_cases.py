@@ -62,7 +62,8 @@ CASES: Final = {
     "controller_killed_realtime": Case(
         "impedance controller killed (SIGKILL) mid-walk, real time",
         "driver: latched setpoint_expired (or deadline_streak), zero torque; supervisor FAULT",
-        "command_timeout_s (0.1 s in the test) plus one period once the setpoint watch has "
+        "command_timeout_s (0.5 s in the test, 0.05 s in production) plus one period once the "
+        "setpoint watch has "
         "armed (1 s of fresh setpoints in a row); before that, arm_timeout_s (5 s) from the "
         "first command (loop_never_closed)",
         "test_safety.py::test_missed_deadlines_are_a_latched_fault",

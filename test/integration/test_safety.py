@@ -29,8 +29,10 @@ def realtime(key: tuple[str, str], **extra: str) -> Any:
 
 
 #: A relaxed real-time loop (1 kHz as in production; a setpoint is late beyond 20 ms and
-#: expired beyond 0.1 s; a streak fault after 1 s of late setpoints): this test checks the
-#: fault, not the speed of a loaded test machine (bench/loop_timing.py measures that).
+#: expired beyond 0.5 s, above the 0.1-0.35 s delivery stalls this machine still has, seen
+#: to latch setpoint_expired at 0.1 s while walking; a streak fault after 1 s of late
+#: setpoints): this test checks the fault, not the speed of a loaded test machine
+#: (bench/loop_timing.py measures that).
 #: With tight bounds a stall of the loaded CI machine latched the fault before the loop
 #: had carried any torque, and the test timed out. The watch arms after 1 s of fresh
 #: setpoints, as in production. The period stays 1 ms: at 200 Hz the paper's gains hold the
@@ -39,7 +41,7 @@ def realtime(key: tuple[str, str], **extra: str) -> Any:
 RELAXED = {
     "control_period_s": "0.001",
     "deadline_s": "0.02",
-    "command_timeout_s": "0.1",
+    "command_timeout_s": "0.5",
     "setpoint_hold_s": "0.05",
     "arm_after_periods": "1000",
     "max_consecutive_misses": "1000",
@@ -87,7 +89,7 @@ def test_missed_deadlines_are_a_latched_fault(group: Any, probe: Any) -> None:
         group.check_alive,
     )
     assert "sim_joint_driver" in probe.last_state.fault_reason
-    print(f"controller killed: driver fault {code} after {after_s:.3f} s (command_timeout_s 0.1)")
+    print(f"controller killed: driver fault {code} after {after_s:.3f} s (command_timeout_s 0.5)")
     fault_cases.record("controller_killed_realtime", after_s, code)
     assert code in probe.last_state.fault_reason
 
