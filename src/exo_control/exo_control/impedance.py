@@ -507,6 +507,10 @@ class ImpedanceController:
         self._ramp_t0_s = None
         self._last_gravity_nm = None
 
+    def restart_ramp(self) -> None:
+        """Ramp the PD part in again, over pd_ramp_s, from the next input that uses it."""
+        self._ramp_t0_s = None
+
     def safe_output(self, status: ControlStatus = ControlStatus.SAFE_OUTPUT) -> TorqueParts:
         """Command to send when the inputs cannot be used: no PD, last valid gravity.
 
@@ -518,7 +522,7 @@ class ImpedanceController:
         Returns:
             Gravity of the last valid posture (zero if none), clipped.
         """
-        self._ramp_t0_s = None
+        self.restart_ramp()
         if self._last_gravity_nm is None:
             gravity = np.zeros(N_JOINTS)
             status = ControlStatus.NO_STATE if status is ControlStatus.STATE_STALE else status

@@ -428,7 +428,7 @@ class ImpedanceControllerNode(Node):
         """Latch a fault (the first stands until a reset) and say so at once."""
         if self.latch.trip(code, reason, time.monotonic()):
             self.get_logger().error(f"fault {code.value}: {reason}; PD off, gravity only")
-            self.controller.safe_output(ControlStatus.SAFE_OUTPUT)  # restarts the PD ramp
+            self.controller.restart_ramp()  # a reset ramps the PD in, never a jump
             self._diagnose()  # the supervisor faults on this ERROR at once
 
     def reset_refusal(self) -> str:
