@@ -58,7 +58,7 @@ from exo_control.bringup.process_group import wait_until
 from exo_core import interfaces
 
 from . import fault_cases
-from .test_nodes import JOINT_LEVEL, NODES, ROBOT
+from .test_nodes import JOINT_LEVEL, NODES, ROBOT, start_nodes
 from .test_safety import RELAXED, Loop, realtime
 
 pytestmark = pytest.mark.integration
@@ -1117,20 +1117,6 @@ def test_topics_survive_hostile_messages(graph: Graph) -> None:
 # -- bugs found by this file, fixed: each test failed before its fix --------------------
 
 
-def _start(group: Any, probe: Any, specs: Sequence[Any]) -> None:
-    """Start the nodes `specs` and wait until each is up."""
-    for spec in specs:
-        group.start(spec)
-    for spec in specs:
-        wait_until(
-            lambda s=spec: not probe.missing(s),
-            60.0,
-            f"{spec.name} up",
-            probe.spin,
-            group.check_alive,
-        )
-
-
 def _quiet_nodes(group: Any, probe: Any) -> None:
     """The three lockstep nodes, the driver behind its closed start gate.
 
@@ -1142,7 +1128,7 @@ def _quiet_nodes(group: Any, probe: Any) -> None:
     gated = driver.__class__(
         **{**driver.__dict__, "parameters": {**driver.parameters, "start_gated": "true"}}
     )
-    _start(group, probe, [gated, *(NODES[k] for k in sorted(NODES) if k[1] != DRIVER)])
+    start_nodes(group, probe, [gated, *(NODES[k] for k in sorted(NODES) if k[1] != DRIVER)])
 
 
 def _answer_or_death(group: Any, probe: Any, future: Any, name: str, timeout_s: float) -> Any:
@@ -1164,7 +1150,7 @@ def test_lifecycle_change_state_refuses_an_invalid_transition(group: Any, probe:
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState, GetState
 
-    _start(group, probe, [NODES[("exo_sim", "sim_joint_driver")]])
+    start_nodes(group, probe, [NODES[("exo_sim", "sim_joint_driver")]])
     change = probe.node.create_client(ChangeState, f"/{DRIVER}/change_state")
     get = probe.node.create_client(GetState, f"/{DRIVER}/get_state")
     wait_until(
@@ -1208,7 +1194,7 @@ def test_an_undeclared_parameter_named_empty_is_refused(group: Any, probe: Any) 
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
-    _start(group, probe, [NODES[("exo_control", "trajectory_supervisor")]])
+    start_nodes(group, probe, [NODES[("exo_control", "trajectory_supervisor")]])
     client = AsyncParameterClient(probe.node, SUPERVISOR)
     wait_until(client.services_are_ready, 30.0, "the parameter services", probe.spin)
 

@@ -20,6 +20,21 @@ from .sockets import non_loopback, process_sockets
 
 pytestmark = pytest.mark.integration
 
+
+def start_nodes(group: Any, probe: Any, specs: Any) -> None:
+    """Start the nodes `specs`, then wait until the graph shows each of them."""
+    for spec in specs:
+        group.start(spec)
+    for spec in specs:
+        wait_until(
+            lambda s=spec: not probe.missing(s),
+            60.0,
+            f"{spec.name} to come up",
+            probe.spin,
+            group.check_alive,
+        )
+
+
 #: A valid joint-level command's fields (the paper's gains, the child-safe caps), for
 #: tests that spoil one field at a time.
 JOINT_LEVEL = {
@@ -148,16 +163,7 @@ def test_dds_sockets_stay_on_loopback(group: Any, probe: Any) -> None:
     wire; this check needs no privileges, so it runs in every test run.
     """
     specs = [NODES[k] for k in sorted(NODES)]
-    for spec in specs:
-        group.start(spec)
-    for spec in specs:
-        wait_until(
-            lambda s=spec: not probe.missing(s),
-            60.0,
-            f"{spec.name} to come up",
-            probe.spin,
-            group.check_alive,
-        )
+    start_nodes(group, probe, specs)
     pids = [p.popen.pid for p in group.processes] + [os.getpid()]
     socks = {pid: process_sockets(pid) for pid in pids}
     assert all(socks.values()), "every participant opens at least one UDP socket"
